@@ -36,6 +36,10 @@ HEARTBEAT_BASE: Final = 0x700  # + node ID; NMT error control (boot-up, heartbea
 
 MAX_NODE_ID: Final = 127
 
+# Error frames (SocketCAN, linux/can/error.h): the error class is in the CAN id bits.
+CAN_ERR_BUSOFF: Final = 0x040
+CAN_ERR_CRTL: Final = 0x004  # controller problems (error warning / passive) in data[1]
+
 
 class NmtCommand(IntEnum):
     """NMT module control command specifiers (CiA 301 §7.2.8.3.1)."""

@@ -81,6 +81,7 @@ class LinkStats:
     foreign_frames: int = 0  # frames that are not ours (other nodes, unknown COB-IDs)
     own_echo: int = 0  # our own RPDOs/NMT coming back (buses that loop back what we send)
     error_frames: int = 0
+    bus_off: int = 0  # error frames with the bus-off class (CAN_ERR_BUSOFF, linux/can/error.h)
     sync_sent: int = 0
     sync_echo_missing: int = 0
     drives: list[DriveStats] = field(default_factory=list)
@@ -410,6 +411,8 @@ class DriveLink:
             self.stats.frames_in += 1
             if msg.is_error_frame:
                 self.stats.error_frames += 1
+                if msg.arbitration_id & codec.CAN_ERR_BUSOFF:
+                    self.stats.bus_off += 1
                 continue
             cob = msg.arbitration_id
             if cob == codec.SYNC_COB_ID:
@@ -419,15 +422,15 @@ class DriveLink:
                 echo_seen = group.echo_seen = True  # the first frame received after our SYNC
             joint = self._tpdo_joint.get(cob)
             if joint is not None:
+                if not self._unpack_tpdo(joint, msg.data):
+                    continue  # wrong DLC: neither a position nor this cycle's TPDO
                 if not echo_seen:  # a TPDO of the previous cycle that missed its deadline
                     self.stats.drives[joint].tpdo_late += 1
-                    self._unpack_tpdo(joint, msg.data)
                     continue
                 if self.fresh[joint]:
                     self.stats.drives[joint].tpdo_unexpected += 1
                 else:
                     remaining -= 1
-                self._unpack_tpdo(joint, msg.data)
                 self.fresh[joint] = True
                 continue
             self._consume_service_frame(cob, msg.data)
@@ -435,15 +438,17 @@ class DriveLink:
             self.stats.sync_echo_missing += 1
         return remaining == 0
 
-    def _unpack_tpdo(self, joint: int, data: bytearray) -> None:
+    def _unpack_tpdo(self, joint: int, data: bytearray) -> bool:
+        """Decode a TPDO into statusword and position; False (counted) on a wrong DLC."""
         layout = self.tpdo[joint]
         if len(data) < layout.size:
             self.stats.foreign_frames += 1  # wrong DLC: never decode garbage into a position
-            return
+            return False
         statusword, counts = layout.struct.unpack_from(data)
         self.statusword[joint] = statusword
         self.position_counts[joint] = counts
         self.ever_received[joint] = True
+        return True
 
     def _consume_service_frame(self, cob: int, data: bytearray) -> None:
         if cob in self._own_cobs:

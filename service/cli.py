@@ -79,8 +79,8 @@ def _build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default=None, help="write the ground truth (truth.npz) here")
     p.set_defaults(handler=_cmd_plant)
 
-    p = sub.add_parser("bench", help="benchmarks: loop, telemetry, observer")
-    p.add_argument("name", choices=["loop", "telemetry", "observer"])
+    p = sub.add_parser("bench", help="benchmarks: loop, telemetry, observer, control, cdi")
+    p.add_argument("name", choices=["loop", "telemetry", "observer", "control", "cdi"])
     p.add_argument("--config", default=DEFAULT_CONFIG)
     p.add_argument(
         "--seconds", type=float, default=None, help="loop/telemetry: 60 s; observer: scenario cap"
@@ -88,8 +88,25 @@ def _build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", default=None, help="write the figures as JSON here")
     p.set_defaults(handler=_cmd_bench)
 
+    _add_train_commands(sub)
     _add_telemetry_commands(sub)
     return parser
+
+
+def _add_train_commands(sub: Any) -> None:
+    """``safehrc train dataset|fit``: the CDI pipeline (the modules declare their options)."""
+    from safehrc.diagnosis import training
+    from safehrc import train_dataset
+
+    p = sub.add_parser("train", help="CDI: data set, feature selection, validation, export")
+    tsub = p.add_subparsers(parser_class=_Parser, metavar="STEP")
+    q = tsub.add_parser("dataset", help="labelled τ̂_d windows from lockstep runs")
+    q.add_argument("--config", default=DEFAULT_CONFIG)
+    train_dataset.add_arguments(q)
+    q.set_defaults(handler=lambda a: train_dataset.main(_config(a.config), a))
+    q = tsub.add_parser("fit", help="selection, model grid with CV, test, export the model")
+    training.add_arguments(q)
+    q.set_defaults(handler=training.main)
 
 
 def _config(path: str) -> DaemonConfig:
@@ -222,6 +239,13 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
         out_dir = Path(args.json).parent / "bench-observer" if args.json else None
         figures = bench_observer(config, seconds=args.seconds, log=log, out_dir=out_dir)
+    elif args.name in ("control", "cdi"):
+        import importlib
+
+        bench_module = importlib.import_module(f"safehrc.bench_{args.name}")
+        out_dir = Path(args.json).parent / f"bench-{args.name}" if args.json else None
+        run = getattr(bench_module, f"bench_{args.name}")
+        figures = run(config, seconds=args.seconds, log=log, out_dir=out_dir)
     else:
         if args.name == "telemetry":
             from safehrc.bench_telemetry import bench_telemetry

@@ -164,13 +164,64 @@ class ObserverConfig:
 
 
 @dataclass(frozen=True)
+class SuperTwistingConfig:
+    """Adaptive super-twisting controller (SPEC §4: (5.28), (5.7), (5.8), (5.25)); defaults are
+    the dissertation's Sec. 5.5 gains. A = alpha I, ϱ_i = rho, Γ(0) = gamma_initial I."""
+
+    c: float = param(50.0, units="1/s", gt=0, doc="c of σ = ė + c e (5.8)")
+    alpha: float = param(2.0, units="rad^½/s^{3/2}", gt=0, doc="α_i of A (5.7)")
+    rho: float = param(50.0, ge=0, doc="ϱ_i of the adaptive law (5.25)")
+    sigma0: float = param(0.2, units="rad/s", gt=0, doc="σ0: boundary layer of ‖σ‖ (5.25)")
+    kappa: float = param(0.01, units="1/s", ge=0, doc="κ: decay of γ inside the layer (5.25)")
+    gamma_initial: float = param(5.0, units="rad/s³", ge=0, doc="γ_i(0) (not given in Ch. 5)")
+    gamma_min: float = param(0.0, ge=0, doc="lower clamp of γ_i")
+    gamma_max: float = param(1.0e4, gt=0, doc="upper clamp of γ_i (γ bounded by construction)")
+    anti_windup: bool = param(
+        True, doc="freeze ∫sgn σ and γ of a joint whose torque is at its limit and pushing on"
+    )
+    feedforward_tau_ext: bool = param(
+        True, doc="subtract the observer's τ̂_d from τ (the lumped disturbance, SPEC §2)"
+    )
+
+
+@dataclass(frozen=True)
+class SlidingModeConfig:
+    """First-order SMC with a boundary layer (baseline): u = −k sat(σ/φ), σ = ė + c e."""
+
+    c: float = param(50.0, units="1/s", gt=0, doc="c of σ = ė + c e")
+    k: float = param(20.0, units="rad/s²", gt=0, doc="switching gain")
+    boundary_layer: float = param(0.05, units="rad/s", gt=0, doc="φ of sat(σ/φ)")
+    feedforward_tau_ext: bool = param(True, doc="subtract the observer's τ̂_d from τ")
+
+
+@dataclass(frozen=True)
+class CbfConfig:
+    """CBF-QP safety filter on the computed-torque PD (baseline), a QP per cycle (daqp).
+
+    For every constraint h(q) ≤ 0 (relative degree 2, exponential CBF):
+    −ḧ − k1 ḣ − k0 (h + margin) ≥ 0 with q̈ = M̂⁻¹(τ − Ĉq̇ − Ĝ + τ̂_d)."""
+
+    k0: float = param(400.0, units="1/s²", gt=0, doc="k0 of the exponential CBF")
+    k1: float = param(40.0, units="1/s", gt=0, doc="k1 of the exponential CBF")
+    use_margin: bool = param(True, doc="barrier on h + margin (the safe set S) instead of H")
+    feedforward_tau_ext: bool = param(True, doc="τ̂_d in the barrier's model of q̈")
+
+
+@dataclass(frozen=True)
 class ControllerConfig:
-    kind: Literal["pd"] = param("pd", doc="pd: computed-torque PD (3.44)")
+    kind: Literal["pd", "super_twisting", "smc", "cbf_pd"] = param(
+        "pd",
+        doc="pd: computed-torque PD (3.44); super_twisting: adaptive ST (5.28); smc: first-order "
+        "SMC baseline; cbf_pd: CBF-QP safety filter on the PD",
+    )
     kp: float = param(200.0, units="1/s²", gt=0, doc="K_P = kp I (3.44)")
     kd: float = param(36.0, units="1/s", gt=0, doc="K_D = kd I (3.44)")
     rate_limit_nm_per_cycle: float = param(
         5.0, units="N·m", gt=0, doc="max change of τ_c per cycle (sanitize)"
     )
+    super_twisting: SuperTwistingConfig = param(SuperTwistingConfig())
+    smc: SlidingModeConfig = param(SlidingModeConfig())
+    cbf: CbfConfig = param(CbfConfig())
 
 
 @dataclass(frozen=True)
@@ -181,8 +232,33 @@ class LinearConstraint:
 
 
 @dataclass(frozen=True)
+class CartesianConstraint:
+    """Keep-out half-space for a point of a link: h(q) = normalᵀ p(q) − offset ≤ 0 (the normal
+    points into the keep-out zone), linearised each cycle through FK and the Jacobian."""
+
+    link: str = param(doc="frame name in the robot model (a URDF link, e.g. flange)")
+    normal: tuple[float, float, float] = param(doc="unit normal into the keep-out zone")
+    offset: float = param(units="m", doc="plane: normalᵀ p = offset")
+    margin: float = param(0.0, ge=0, units="m", doc="δ: safe set h + δ ≤ 0")
+
+
+@dataclass(frozen=True)
 class ConstraintsConfig:
     linear: tuple[LinearConstraint, ...] = param(())
+    cartesian: tuple[CartesianConstraint, ...] = param(())
+    band: float = param(
+        0.05,
+        ge=0,
+        units="rad",
+        doc="smooth hand-over band inside S, in units of ωᵀq: the reference slows down over "
+        "this distance before the boundary (0 = the plain projection of SPEC §4)",
+    )
+    cartesian_band: float = param(
+        0.02, ge=0, units="m", doc="the same hand-over band for the Cartesian constraints"
+    )
+    cartesian_iterations: int = param(
+        2, ge=1, le=10, doc="Gauss-Newton steps of the Cartesian linearisation per cycle"
+    )
 
 
 @dataclass(frozen=True)
@@ -207,7 +283,59 @@ class TaskConfig:
 class SupervisorConfig:
     tpdo_hold_cycles: int = param(3, ge=0, doc="cycles a missing TPDO is held before a fault")
     overrun_limit: int = param(20, ge=1, doc="consecutive overruns before a safe stop")
-    heartbeat_timeout_ms: int = param(0, ge=0, units="ms", doc="0 = 3 × drives.heartbeat_ms")
+    heartbeat_timeout_ms: int = param(
+        0, ge=0, units="ms", doc="no heartbeat for this long ⇒ fault; 0 = 3 × drives.heartbeat_ms"
+    )
+    error_frame_limit: int = param(
+        10, ge=1, doc="CAN error frames within error_window_ms before a fault (bus-off: at once)"
+    )
+    error_window_ms: int = param(100, ge=1, units="ms", doc="window of error_frame_limit")
+    constraint_tolerance_rad: float | None = param(
+        0.0,
+        ge=0,
+        units="rad",
+        doc="measured ωᵀq + ω̄ above this ⇒ fault (the hard constraint H, beyond the margin δ); "
+        "null = not supervised",
+    )
+    watch_files: bool = param(
+        True, doc="config, model and DCF files changed under the running daemon ⇒ fault"
+    )
+
+
+@dataclass(frozen=True)
+class ReactionConfig:
+    """What the CDI's decisions do (SPEC §3 reaction modes; ``control/reaction.py``)."""
+
+    collision: Literal["stop", "report"] = param(
+        "stop", doc="stop: hold the position at detection, latched until a reset; report: record"
+    )
+    contact: Literal["compliant", "report"] = param(
+        "compliant", doc="compliant: admittance (3.50) on τ̂_d, task paused; report: record"
+    )
+    admittance_kp: float = param(50.0, gt=0, units="N·m/rad", doc="K_p of (3.50)")
+    admittance_kd: float = param(50.0, gt=0, units="N·m·s/rad", doc="K_d of (3.50)")
+    release_s: float = param(0.3, gt=0, units="s", doc="free this long ⇒ return from COMPLIANT")
+    return_s: float = param(1.0, gt=0, units="s", doc="minimum-jerk return to the task")
+
+
+@dataclass(frozen=True)
+class CdiConfig:
+    """Online CDI (SPEC §3; ``diagnosis.runtime.CdiRuntime``): model file and diagnoser rule."""
+
+    enabled: bool = param(True, doc="run the CDI every cycle on τ̂_d")
+    model: str = param(
+        "config/cdi_model.npz",
+        doc="model file of safehrc train fit, relative to the config file or the repo",
+    )
+    rule: Literal["bayes", "vote"] = param(
+        "bayes", doc="bayes: argmax of the posterior (4.6); vote: Algorithm 1"
+    )
+    s: int = param(5, ge=1, le=50, doc="predictions in the diagnoser's window R")
+    collision_votes: int = param(4, ge=1, doc="vote: collisions among s that decide collision")
+    contact_votes: int = param(2, ge=1, doc="vote: contacts among s that decide contact")
+    min_confidence: float = param(
+        0.0, ge=0, le=1, doc="bayes: a collision/contact below this posterior stays free"
+    )
 
 
 # ---------------------------------------------------------------- telemetry (Zenoh)
@@ -305,6 +433,8 @@ class DaemonConfig:
     constraints: ConstraintsConfig = param(ConstraintsConfig())
     task: TaskConfig = param(TaskConfig())
     supervisor: SupervisorConfig = param(SupervisorConfig())
+    reaction: ReactionConfig = param(ReactionConfig())
+    cdi: CdiConfig = param(CdiConfig())
     telemetry: TelemetryConfig = param(TelemetryConfig())
     source: str = param("", doc="(set by the loader) the file this came from")
 
@@ -374,10 +504,7 @@ def validate_config(config: DaemonConfig) -> None:
         names.add(joint.name)
     validate_task(config.task, n, file, "task")
     validate_observer(config.observer, n, config.period_s, file)
-    for i, c in enumerate(config.constraints.linear):
-        require_length(file, f"constraints.linear[{i}].omega", c.omega, n)
-        if not any(abs(w) > 0 for w in c.omega):
-            raise ConfigError(file, f"constraints.linear[{i}].omega", "a non-zero vector", c.omega)
+    validate_constraints(config, n, file)
     if config.loop.read_deadline_us * 1e-6 >= config.period_s:
         raise ConfigError(
             file,
@@ -390,6 +517,58 @@ def validate_config(config: DaemonConfig) -> None:
     if not config.resolve(config.drives.dcf).is_file():
         raise ConfigError(file, "drives.dcf", "an existing EDS/DCF file", config.drives.dcf)
     validate_telemetry(config, file)
+    validate_cdi(config, file)
+
+
+def validate_constraints(config: DaemonConfig, n: int, file: str) -> None:
+    """ω one per joint and non-zero; Cartesian normals of unit length; gains consistent."""
+    for i, c in enumerate(config.constraints.linear):
+        require_length(file, f"constraints.linear[{i}].omega", c.omega, n)
+        if not any(abs(w) > 0 for w in c.omega):
+            raise ConfigError(file, f"constraints.linear[{i}].omega", "a non-zero vector", c.omega)
+    for i, cc in enumerate(config.constraints.cartesian):
+        require_length(file, f"constraints.cartesian[{i}].normal", cc.normal, 3)
+        norm = math.sqrt(sum(v * v for v in cc.normal))
+        if abs(norm - 1.0) > 1e-6:
+            raise ConfigError(
+                file, f"constraints.cartesian[{i}].normal", "a unit vector", list(cc.normal)
+            )
+    st = config.controller.super_twisting
+    if st.gamma_min > st.gamma_max:
+        raise ConfigError(
+            file,
+            "controller.super_twisting.gamma_min",
+            f"a value ≤ gamma_max ({st.gamma_max:g})",
+            st.gamma_min,
+        )
+    if not st.gamma_min <= st.gamma_initial <= st.gamma_max:
+        raise ConfigError(
+            file,
+            "controller.super_twisting.gamma_initial",
+            f"a value in [gamma_min, gamma_max] = [{st.gamma_min:g}, {st.gamma_max:g}]",
+            st.gamma_initial,
+        )
+
+
+def validate_cdi(config: DaemonConfig, file: str) -> None:
+    """Votes fit in s; the model file exists and fits the robot and the rate (when enabled)."""
+    cdi = config.cdi
+    for key in ("collision_votes", "contact_votes"):
+        if getattr(cdi, key) > cdi.s:
+            raise ConfigError(file, f"cdi.{key}", f"at most s = {cdi.s}", getattr(cdi, key))
+    if not cdi.enabled:
+        return
+    path = config.resolve(cdi.model)
+    if not path.is_file():
+        raise ConfigError(
+            file, "cdi.model", "an existing CDI model file (safehrc train fit)", cdi.model
+        )
+    from safehrc.diagnosis.runtime import check_model_file
+
+    try:
+        check_model_file(path, config.dof, config.period_s)
+    except ConfigError as exc:
+        raise ConfigError(file, "cdi.model", f"a usable model ({exc})", cdi.model) from None
 
 
 def validate_telemetry(config: DaemonConfig, file: str) -> None:

@@ -120,6 +120,66 @@ def observer_metrics(
     }
 
 
+CDI_FREE = 2  # diagnosis.FREE
+CDI_CLASSES = ("collision", "contact", "free")
+CDI_AFTER_S = 0.3
+"""After an event ends its window (l = 300 ms) still holds it: decisions then are not false
+alarms (they are late, and an event counts only if decided before its end)."""
+
+
+def cdi_metrics(
+    t: np.ndarray,
+    decision: np.ndarray,
+    events: list[dict[str, Any]],
+    period_s: float,
+) -> dict[str, Any]:
+    """metrics.json "cdi": each ground-truth event's first non-free decision (DESIGN.md: correct
+    when it has the event's class and comes before the event ends), delays, false alarms.
+
+    t (rows,) [s], decision (rows,) class codes per cycle; events [{kind, onset_s, end_s}]. A
+    false alarm is the start of a run of non-free decisions outside every event's
+    [onset, end + CDI_AFTER_S]; ``free_minutes`` is the time outside those intervals.
+    """
+    busy = np.zeros(t.shape, dtype=bool)
+    out_events = []
+    for event in events:
+        onset, end = float(event["onset_s"]), float(event["end_s"])
+        during = (t >= onset) & (t <= end)
+        busy |= (t >= onset) & (t <= end + CDI_AFTER_S)
+        hits = np.flatnonzero(during & (decision != CDI_FREE))
+        first = int(hits[0]) if hits.size else -1
+        label = CDI_CLASSES[int(decision[first])] if first >= 0 else "free"
+        out_events.append(
+            {
+                "t_s": round(onset, 6),
+                "end_s": round(end, 6),
+                "truth": event["kind"],
+                "decision": label,
+                "delay_ms": round((float(t[first]) - onset) * 1e3, 3) if first >= 0 else None,
+            }
+        )
+    alarm = (decision != CDI_FREE) & ~busy
+    starts = int(np.count_nonzero(alarm[1:] & ~alarm[:-1]) + (1 if alarm[:1].any() else 0))
+    correct = [e for e in out_events if e["decision"] == e["truth"]]
+    delays = [e["delay_ms"] for e in correct]
+    by_class = {
+        kind: {
+            "events": sum(e["truth"] == kind for e in out_events),
+            "correct": sum(e["truth"] == kind for e in correct),
+        }
+        for kind in CDI_CLASSES[:2]
+    }
+    return {
+        "events": out_events,
+        "event_accuracy": round(len(correct) / len(out_events), 6) if out_events else None,
+        "by_class": by_class,
+        "delay_ms_median": float(np.median(delays)) if delays else None,
+        "delay_ms_p95": float(np.percentile(delays, 95)) if delays else None,
+        "false_alarms": starts,
+        "free_minutes": round(float(np.count_nonzero(~busy)) * period_s / 60.0, 4),
+    }
+
+
 def constraint_values(config: DaemonConfig, q: np.ndarray) -> np.ndarray:
     """h_i(q) = ω_iᵀ q + ω̄_i for every cycle and constraint, shape (cycles, constraints)."""
     linear = config.constraints.linear
@@ -183,6 +243,9 @@ def compute_metrics(
             ],
             "tau_peak_nm": [float(v) for v in np.abs(tau_c).max(axis=0)] if tau_c.size else [],
         },
+        "cdi": cdi_metrics(
+            t, telemetry["cdi_decision"][i_d], list(truth.get("events", [])), period
+        ),
         "reaction": {"mode_changes": mode_changes},
         "faults": [
             {k: e[k] for k in ("t_s", "fault", "message", "joint")}

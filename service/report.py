@@ -2,8 +2,10 @@
 
 telemetry.npz holds every daemon signal under its own name (t, q, dq_hat, q_d, q_r, dq_r,
 tau_c, tau_ext_hat, mode, compute_us, fresh_mask) and the plant's ground truth beside it under
-``true_*`` (true_t, true_q, true_dq, true_ddq, true_tau_applied, true_tau_ext, true_friction),
-plus ``meta`` (a JSON string: scenario, config file, period, joint names, mode codes).
+``true_*`` (true_t, true_q, true_dq, true_ddq, true_tau_applied, true_tau_ext, true_friction,
+true_label: the CDI class code per row), plus ``meta`` (a JSON string: scenario, config file,
+period, joint names, mode codes). truth_events.json lists the interaction events of the run
+(``truth["events"]``: kind, onset_s, end_s, joints, peak_abs_nm, generator parameters).
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ def write_run(
     metrics: dict[str, Any],
     events: list[dict[str, Any]],
     telemetry: dict[str, np.ndarray],
-    truth: dict[str, np.ndarray],
+    truth: dict[str, Any],
     meta: dict[str, Any],
     *,
     plots: bool = True,
@@ -35,8 +37,12 @@ def write_run(
         for event in events:
             fh.write(json.dumps(event, separators=(",", ":")) + "\n")
     arrays: dict[str, Any] = {"meta": np.array(json.dumps(meta)), **telemetry}
-    arrays.update({f"true_{k}": v for k, v in truth.items()})
+    arrays.update({f"true_{k}": v for k, v in truth.items() if k != "events"})
     np.savez_compressed(files[2], **arrays)
+    files.append(out_dir / "truth_events.json")
+    files[-1].write_text(
+        json.dumps(list(truth.get("events", [])), indent=1) + "\n", encoding="utf-8"
+    )
     if plots:
         files += plot_run(out_dir, telemetry, truth, meta)
     return files

@@ -25,12 +25,17 @@ from safehrc.runtime.clock import LockstepClock
 from safehrc.runtime.daemon import Daemon
 from safehrc.sim_plant.plant import SimulatedPlant
 from safehrc.sim_plant.scenario import Scenario
+from safehrc.sim_plant.truth import event_records
 
 _run_ids = itertools.count()
 
 
 @dataclasses.dataclass
 class SimResult:
+    """A lockstep run's outputs. ``truth`` holds the plant's ground-truth arrays (``sim_plant.
+    truth``, with the per-row ``label``) and ``truth["events"]``: the interaction events
+    (list of dicts: kind, onset_s, end_s, joints, peak_abs_nm, generator parameters)."""
+
     metrics: dict[str, Any]
     events: list[dict[str, Any]]
     telemetry: dict[str, Any]
@@ -115,7 +120,8 @@ def run_simulation(
         loop_wall = time.perf_counter() - loop0
         daemon.shutdown()
         telemetry = daemon.recorder.arrays()
-        truth = plant.truth.arrays()
+        truth: dict[str, Any] = dict(plant.truth.arrays())
+        truth["events"] = event_records(plant.disturbances.events, truth)
         summary = daemon.summary()
     wall = time.perf_counter() - wall0
     metrics = compute_metrics(

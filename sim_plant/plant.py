@@ -15,8 +15,8 @@ torque received before the SYNC from the SYNC on:
 3. (once every bus has delivered its SYNC) the drive faults scheduled for cycle c are
    injected: EMCY, and that drive applies no torque from t on;
 4. the ground truth row of SYNC c is recorded (``truth``): t, q(t), q̇(t), the torque applied
-   over (t − T, t], τ_d(t), mean acceleration and friction over (t − T, t] — the instant whose
-   encoder value the master receives in this cycle;
+   over (t − T, t], τ_d(t, q(t)), mean acceleration and friction over (t − T, t], the
+   interaction label at t — the instant whose encoder value the master receives in this cycle;
 5. (3.1) is integrated ahead over (t, t + T] with those torques (held) and τ_d of the world
    (``dynamics``, ``world``), ready for SYNC c + 1.
 
@@ -43,6 +43,8 @@ plant process, or a background thread during the daemon's SDO setup phase).
 
 from __future__ import annotations
 
+import bisect
+import itertools
 import threading
 import time
 from collections.abc import Iterable, Mapping
@@ -52,7 +54,14 @@ import can
 import numpy as np
 
 from safehrc.config import DaemonConfig
-from safehrc.drivers.codec import SYNC_COB_ID
+from safehrc.diagnosis import FREE
+from safehrc.drivers.codec import (
+    HEARTBEAT_BASE,
+    NMT_COB_ID,
+    SYNC_COB_ID,
+    NmtCommand,
+    encode_nmt,
+)
 from safehrc.drivers.od import load_od
 from safehrc.drivers.units import JointScaling
 from safehrc.errors import ConfigError, ModelError
@@ -63,6 +72,9 @@ from safehrc.sim_plant.faults import FaultSchedule
 from safehrc.sim_plant.scenario import Scenario
 from safehrc.sim_plant.truth import GroundTruth
 from safehrc.sim_plant.world import Disturbances
+
+_RESET_COMM = {node: encode_nmt(NmtCommand.RESET_COMMUNICATION, node) for node in range(1, 128)}
+"""NMT reset-communication frames per node (the ``nmt_reset`` fault)."""
 
 Frames = Iterable[tuple[int, bytes | bytearray]]
 
@@ -131,7 +143,13 @@ class SimulatedPlant:
             spec.initial.q or (0.0,) * n,
             spec.initial.dq or (0.0,) * n,
         )
-        self.disturbances = Disturbances(scenario.disturbances, n)
+        self.disturbances = Disturbances(
+            scenario.disturbances,
+            n,
+            model=model,
+            seed=scenario.seed,
+            duration_s=scenario.duration_s,
+        )
         self.faults = FaultSchedule(scenario.faults, self.period_s)
         capacity = truth_capacity if truth_capacity is not None else scenario.cycles(self.period_s)
         self.truth = GroundTruth(n, max(1, capacity), ring=truth_ring)
@@ -181,13 +199,18 @@ class SimulatedPlant:
         self.tau_command = np.zeros(n)  # latched at the last SYNC, applied over (t, t + T]
         self.tau_ext = np.zeros(n)  # τ_d(t)
         self._dist_buf = np.zeros(n)
+        # q at the start of the period being integrated: a Cartesian interaction's J(q) is
+        # held over the period (``world``), so τ_d stays a pure function of time there
+        self._q_hold = np.zeros(n)
         disturbances = self.disturbances
         dist_buf = self._dist_buf
-        self._disturbance = lambda t: disturbances.torque(t, dist_buf)
-        # (start, end] of every disturbance pulse, to skip τ_d where none can be active
-        self._pulses = [
-            (float(d.start_s), float(d.start_s + d.duration_s)) for d in scenario.disturbances
-        ]
+        q_hold = self._q_hold
+        self._disturbance = lambda t: disturbances.torque(t, dist_buf, q_hold)
+        # (start, end] of every pulse and interaction sorted by start, with the running
+        # maximum of the ends, to skip τ_d where none can be active
+        intervals = sorted(self.disturbances.intervals)
+        self._pulse_starts = [a for a, _ in intervals]
+        self._pulse_max_end = list(itertools.accumulate((b for _, b in intervals), max))
         self._joint_of_node = {node: i for i, node in enumerate(self.node_ids)}
 
         self._lock = threading.Lock()
@@ -287,15 +310,29 @@ class SimulatedPlant:
         cycle = self.cycle + 1  # the SYNC being assembled
         q = self.dynamics.q
         service: list[tuple[int, bytes]] = []
+        faults = self.faults
         for i in channel.joints:
             torque, frames = self.drives[i].on_sync()
             self.tau_command[i] = torque
+            if frames and faults.heartbeat_dropped(self.node_ids[i], cycle):
+                frames = [f for f in frames if f[0] != HEARTBEAT_BASE + self.node_ids[i]]
             service += frames
         for i in channel.joints:
             frames = self.drives[i].latch_position(float(q[i]))
-            if frames and not self.faults.tpdo_dropped(self.node_ids[i], cycle):
+            if frames and not faults.tpdo_dropped(self.node_ids[i], cycle):
                 self._send(channel, frames)
         self._send(channel, service)
+        for frame in faults.injected_at(cycle):
+            i = self._joint_of_node.get(frame.node)
+            if i is not None and self._channel_of[i] is channel:
+                channel.bus.send(
+                    can.Message(
+                        arbitration_id=frame.can_id,
+                        data=frame.data,
+                        is_extended_id=False,
+                        is_error_frame=frame.error,
+                    )
+                )
         channel.synced = True
         if all(c.synced for c in self._channels):
             for c in self._channels:
@@ -312,13 +349,32 @@ class SimulatedPlant:
                 drive = self.drives[i]
                 self._send(self._channel_of[i], drive.inject_fault(error_code))
                 self.tau_command[i] = drive.torque_nm  # zero from the fault on
+        for node in self.faults.nmt_resets_at(cycle):
+            i = self._joint_of_node.get(node)
+            if i is not None:  # as if the drive had received NMT reset communication
+                drive = self.drives[i]
+                self._send(self._channel_of[i], drive.handle(NMT_COB_ID, _RESET_COMM[node]))
+                self.tau_command[i] = drive.torque_nm
         dyn = self.dynamics
         t = dyn.t  # (cycle − 1) T: steps integrated so far
-        self.disturbances.torque(t, self.tau_ext)
+        disturbed = self._disturbed(t)
+        if disturbed:
+            self.disturbances.torque(t, self.tau_ext, dyn.q)
+            np.copyto(self._q_hold, dyn.q)
+        else:
+            self.tau_ext.fill(0.0)
         self.truth.record(
-            cycle, t, dyn.q, dyn.dq, dyn.ddq_last, self.tau_applied, self.tau_ext, dyn.friction_last
+            cycle,
+            t,
+            dyn.q,
+            dyn.dq,
+            dyn.ddq_last,
+            self.tau_applied,
+            self.tau_ext,
+            dyn.friction_last,
+            self.disturbances.label(t) if disturbed else FREE,
         )
-        dyn.step(self.tau_command, self._disturbance if self._disturbed(t) else None)
+        dyn.step(self.tau_command, self._disturbance if disturbed else None)
         self.tau_applied[:] = self.tau_command
 
     def _disturbed(self, t: float) -> bool:
@@ -327,7 +383,8 @@ class SimulatedPlant:
         period = self.period_s
         lo = t - period
         hi = t + 2.0 * period
-        return any(start < hi and end >= lo for start, end in self._pulses)
+        i = bisect.bisect_left(self._pulse_starts, hi) - 1  # last interval starting before hi
+        return i >= 0 and self._pulse_max_end[i] >= lo
 
     def _send(self, channel: _Channel, frames: Frames) -> None:
         for cob_id, data in frames:

@@ -157,12 +157,12 @@ def test_good_file_values(tmp_path: Path) -> None:
             "task.segments[0].offset",
             "a list of 3",
         ),
-        # unknown kinds (collision/contact come in a later issue)
+        # unknown kinds
         (
             "name: x\nduration_s: 5\ndisturbances:\n"
-            "  - {kind: collision, at_s: 3.0, peak_nm: [0, 8, 4], duration_s: 0.12}\n",
+            "  - {kind: hammer, at_s: 3.0, peak_nm: [0, 8, 4], duration_s: 0.12}\n",
             "disturbances[0].kind",
-            "one of 'half_sine', 'square', 'triangle'",
+            "one of 'half_sine', 'square', 'triangle', 'collision', 'contact', 'interactions'",
         ),
         (
             "name: x\nduration_s: 1\ndisturbances:\n  - {start_s: 0, duration_s: 1}\n",

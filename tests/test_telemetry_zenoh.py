@@ -290,7 +290,7 @@ def test_pause_holds_the_reference_and_resume_continues_it(secret_file):
 
             paused = task("pause")
             assert paused["ok"] and paused["task"] == "paused"
-            for _ in range(400):
+            for _ in range(1500):  # the task clock ramps to rest over reaction.return_s = 1 s
                 daemon.step()
             again = task("pause")
             assert again["ok"] is False and again["status"] == "refused"
@@ -301,15 +301,16 @@ def test_pause_holds_the_reference_and_resume_continues_it(secret_file):
     period = daemon.config.period_s
     # Executed in the record stage of the cycle at t_s: that row is the last one it ran from.
     i_pause, i_resume = round(paused["t_s"] / period), round(resumed["t_s"] / period)
-    assert i_resume - i_pause >= 400
+    assert i_resume - i_pause >= 1500
     rec = daemon.recorder.arrays()
-    held = rec["q_r"][i_pause : i_resume + 1]
-    assert np.ptp(held, axis=0).max() == 0.0  # the reference stands still while paused
+    ramp = round(daemon.config.reaction.return_s / period)
+    held = rec["q_r"][i_pause + ramp + 1 : i_resume + 1]
+    assert np.ptp(held, axis=0).max() == 0.0  # the reference stands still once at rest
     assert np.abs(rec["q"][i_resume - 50 : i_resume] - held[-1]).max() < 0.01  # the arm too
     after = rec["q_r"][i_resume : i_resume + 300]
     assert np.ptp(after, axis=0).max() > 1e-3  # moving again
     steps = np.abs(np.diff(rec["q_r"][i_pause - 100 : i_resume + 300], axis=0)).max()
-    assert steps < 2e-3  # no jump at pause or resume (the task's time shifted, not skipped)
+    assert steps < 2e-3  # no jump at pause or resume (the task's clock ramps, never skips)
     assert daemon.mode is Mode.NOMINAL
     assert [e["command"] for e in daemon.events if e["kind"] == "operator"] == ["pause", "resume"]
 

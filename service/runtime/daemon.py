@@ -14,14 +14,15 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Mapping
 from enum import IntEnum
+from pathlib import Path
 from typing import TYPE_CHECKING, Any, Protocol
 
 import can
 import numpy as np
 
 from safehrc.config import DaemonConfig
-from safehrc.control import sanitize
-from safehrc.control.pd import ComputedTorquePD
+from safehrc.control import make_controller, make_reference_shaper, sanitize
+from safehrc.control.reaction import FREE, ReactionModes
 from safehrc.control.trajectory import Trajectory
 from safehrc.drivers import cia402
 from safehrc.drivers.link import DriveLink
@@ -34,10 +35,13 @@ from safehrc.runtime.stats import LoopStats
 from safehrc.runtime.supervisor import Fault, Supervisor
 
 if TYPE_CHECKING:
+    from safehrc.diagnosis.runtime import CdiRuntime
     from safehrc.telemetry.publisher import TelemetryTap
 
 FLIGHT_RECORD_CYCLES = 200
 """Cycles of state and command attached to every fault event."""
+CDI_WARMUP_S = 0.1
+"""Observer samples skipped before the CDI's window starts filling (its convergence)."""
 
 
 class Mode(IntEnum):
@@ -45,8 +49,8 @@ class Mode(IntEnum):
 
     ENABLING = 0  # drives being stepped to OPERATION ENABLED, torque zero
     NOMINAL = 1  # task: q_r = q_d
-    COMPLIANT = 2  # contact (CDI issue)
-    STOPPED = 3  # collision: hold (CDI issue)
+    COMPLIANT = 2  # contact: admittance on τ̂_d, task waiting (control/reaction.py)
+    STOPPED = 3  # collision: hold the position at detection, latched until a reset
     FAULT = 4  # zero torque, quick stop, latched
     STOPPING = 5  # torque ramp to zero, then drives disabled
 
@@ -88,12 +92,20 @@ class Daemon:
                 f"{n} joints",
             )
         self.link = DriveLink(config, buses)
-        self.supervisor = Supervisor(config)
+        self.supervisor = Supervisor(config, watched=watched_files(config))
         self.stats = LoopStats()
         self.recorder = CycleRecorder(record_capacity, n, ring=ring)
         self.trajectory = Trajectory(config.task, n)
         self.estimator = make_estimator(config, self.model)
-        self.controller = ComputedTorquePD(self.model, config.controller.kp, config.controller.kd)
+        self.controller = make_controller(config, self.model)
+        self.shaper = make_reference_shaper(config, self.model)  # SPEC §4: q_d → q_r
+        self.reaction = ReactionModes(config.reaction, n, config.period_s)
+        self.cdi: CdiRuntime | None = load_cdi(config)
+        # The observer converges within ~0.08 s from x̂(0) (README, observer): its transient
+        # would look like an interaction, so the CDI window starts filling after it.
+        self._cdi_warmup_cycles = round(CDI_WARMUP_S / config.period_s)
+        self._estimated_cycles = 0
+        self._q_now = np.zeros(n)
         self.torque_limit = np.array([j.torque_limit_nm for j in config.joints])
         self.tau_c = np.zeros(n)
         self.tau_prev = np.zeros(n)
@@ -102,6 +114,8 @@ class Daemon:
         self._tau_sent = np.zeros((2, n))
         self._measuring = False
         self._q_used = np.zeros(n)
+        self._hold_cycles = config.supervisor.tpdo_hold_cycles
+        self._streak_used = np.zeros(n, dtype=np.int64)
         self._fresh_bits = 1 << np.arange(n, dtype=np.int64)  # fresh TPDO mask, bit j = joint j
         self.mode = Mode.ENABLING
         self.events: list[dict[str, Any]] = []
@@ -128,8 +142,8 @@ class Daemon:
 
     @property
     def q_r(self) -> np.ndarray:
-        """This cycle's reference [rad] (n,): the trajectory's q_d (pause swaps the trajectory)."""
-        return self.trajectory.q_d
+        """This cycle's reference [rad] (n,): q_d shaped into the safe set (SPEC §4)."""
+        return self.shaper.q_r
 
     @property
     def t(self) -> float:
@@ -153,8 +167,12 @@ class Daemon:
             # zeros, and an observer started from them sees a jump of q(0)/T (hundreds of rad/s).
             self._measuring = True
             self.estimator.update(q, self._tau_sent[self.link.cycle % 2])
+            self._estimated_cycles += 1
         dq_hat = self.estimator.dq_hat
         t3 = time.perf_counter_ns()
+        if self.cdi is not None and self._estimated_cycles > self._cdi_warmup_cycles:
+            self.cdi.update(self.estimator.tau_ext_hat)
+        t3d = time.perf_counter_ns()
         tau = self._control(q, dq_hat)
         t4 = time.perf_counter_ns()
         self.link.write(tau)
@@ -170,7 +188,8 @@ class Daemon:
         stage["read"].add((t1 - t0) / 1e3)
         stage["decode"].add((t2 - t1) / 1e3)
         stage["estimate"].add((t3 - t2) / 1e3)
-        stage["control"].add((t4 - t3) / 1e3)
+        stage["diagnose"].add((t3d - t3) / 1e3)
+        stage["control"].add((t4 - t3d) / 1e3)
         stage["write"].add((t5 - t4) / 1e3)
         stage["record"].add((t6 - t5) / 1e3)
         stage["compute"].add((t6 - t1) / 1e3)
@@ -192,7 +211,10 @@ class Daemon:
         link = self.link
         if not self._measuring or link.fresh.all():
             return q_held
-        np.multiply(self.estimator.dq_hat, link.missing_streak, out=self._q_used)
+        # within the hold budget only: beyond it the cycle is in FAULT, and an extrapolation
+        # without end would drive the observer away (it keeps running for a later reset)
+        np.minimum(link.missing_streak, self._hold_cycles, out=self._streak_used)
+        np.multiply(self.estimator.dq_hat, self._streak_used, out=self._q_used)
         self._q_used *= self.config.period_s
         self._q_used += q_held
         return self._q_used
@@ -201,15 +223,30 @@ class Daemon:
         """Mode machine + reference + controller + sanitize; returns τ_c [N·m] (n,)."""
         link = self.link
         tau = self.tau_c
-        fault = self.supervisor.check_overruns(self.stats.overrun_streak)
+        self._q_now = q
+        supervisor = self.supervisor
+        fault = supervisor.check_overruns(self.stats.overrun_streak)
         if fault is None:
-            fault = self.supervisor.check_drives(link, active=self.mode is not Mode.ENABLING)
+            fault = supervisor.check_drives(link, active=self.mode is not Mode.ENABLING)
+        if fault is None:
+            fault = supervisor.check_files(link.cycle)
+        if fault is None and self._measuring:
+            fault = supervisor.check_constraints(q)
         if fault is None and self.mode is Mode.ENABLING:
             fault = self._step_enabling()
-        self.trajectory.sample(self.t)
-        traj = self.trajectory
-        if self.mode in (Mode.NOMINAL, Mode.ENABLING) and fault is None:
-            tau[:] = self.controller.torque(q, dq_hat, traj.q_d, traj.dq_d, traj.ddq_d)
+        reaction = self.reaction
+        reaction.bind(self.trajectory)  # the operator's task commands may swap it
+        if self.mode in _REACTING and fault is None:
+            decision = self.cdi.decision if self.cdi is not None else FREE
+            self._set_mode(Mode(int(reaction.on_decision(decision, q))))
+        if self.mode in _CONTROLLED:
+            reaction.reference(self.estimator.tau_ext_hat)
+        ref = self.shaper
+        ref.shape(reaction.q_r, reaction.dq_r, reaction.ddq_r)
+        if self.mode in _CONTROLLED and fault is None:
+            tau[:] = self.controller.torque(
+                q, dq_hat, ref.q_r, ref.dq_r, ref.ddq_r, self.estimator.tau_ext_hat
+            )
             fault = self.supervisor.check_command(tau, dq_hat)
         if fault is not None and self.mode is not Mode.FAULT:
             self._enter_fault(fault)
@@ -221,7 +258,7 @@ class Daemon:
             return self._stopping_torque()
         sanitize.clamp(tau, self.torque_limit)
         sanitize.rate_limit(tau, self.tau_prev, self.config.controller.rate_limit_nm_per_cycle)
-        if self.mode is Mode.NOMINAL:
+        if self.mode in _REACTING:
             link.step_state_machine(cia402.State402.OPERATION_ENABLED)
         return tau
 
@@ -270,13 +307,26 @@ class Daemon:
         self.events.append({"kind": "mode", **change, "cycle": self.link.cycle})
 
     def operator_reset(self) -> bool:
-        """Clear a latched FAULT: drives are fault-reset and re-enabled inside the cycle."""
-        if self.mode is not Mode.FAULT:
+        """Clear a latched STOPPED (return to the task) or FAULT (drives fault-reset and
+        re-enabled inside the cycle, then a return from where the arm is); False otherwise."""
+        if self.mode is Mode.STOPPED:
+            self.reaction.reset()
+            self._set_mode(Mode.NOMINAL)
+        elif self.mode is Mode.FAULT:
+            self._enabling_cycles = 0
+            self.reaction.resume_from(self._q_now)
+            self._set_mode(Mode.ENABLING)
+        else:
             return False
-        self._enabling_cycles = 0
-        self._set_mode(Mode.ENABLING)
+        if self.cdi is not None:
+            self.cdi.reset()  # the window still holds the event that stopped the arm
         self.events.append({"kind": "operator", "command": "reset", "t_s": round(self.t, 6)})
         return True
+
+    @property
+    def task_t(self) -> float:
+        """The task's own clock [s] (stops while STOPPED/COMPLIANT/paused)."""
+        return self.reaction.task_t
 
     # ------------------------------------------------------------------ stop
     def emergency_stop(self) -> None:
@@ -330,11 +380,16 @@ class Daemon:
         data["q"][row] = q
         data["dq_hat"][row] = dq_hat
         data["q_d"][row] = traj.q_d
-        data["q_r"][row] = traj.q_d
-        data["dq_r"][row] = traj.dq_d
+        data["q_r"][row] = self.shaper.q_r
+        data["dq_r"][row] = self.shaper.dq_r
         data["tau_c"][row] = applied
         data["tau_ext_hat"][row] = self.estimator.tau_ext_hat
         data["mode"][row] = int(self.mode)
+        cdi = self.cdi
+        if cdi is not None:
+            data["cdi_prediction"][row] = cdi.prediction
+            data["cdi_decision"][row] = cdi.decision
+            data["cdi_confidence"][row] = cdi.confidence
         data["compute_us"][row] = compute_us
         data["fresh_mask"][row] = int(self.link.fresh @ self._fresh_bits)
         rec.commit()
@@ -374,6 +429,34 @@ class Daemon:
                 "sync_echo_missing": link.stats.sync_echo_missing,
             },
         }
+
+
+_REACTING = (Mode.NOMINAL, Mode.COMPLIANT, Mode.STOPPED)
+"""Modes in which the CDI's decisions act (the drives are enabled and the task runs)."""
+_CONTROLLED = (Mode.ENABLING, *_REACTING)
+"""Modes in which the controller computes the torque (ENABLING: not yet applied)."""
+
+
+def load_cdi(config: DaemonConfig) -> CdiRuntime | None:
+    """The CDI of ``cdi.model`` (None when ``cdi.enabled`` is false)."""
+    if not config.cdi.enabled:
+        return None
+    from safehrc.diagnosis.runtime import CdiRuntime
+
+    return CdiRuntime.load(
+        config.resolve(config.cdi.model), config.dof, config.period_s, config.cdi
+    )
+
+
+def watched_files(config: DaemonConfig) -> list[Path]:
+    """Files the running daemon depends on: config, URDF, DCF, CDI model (supervised)."""
+    files = [Path(config.source)] if config.source else []
+    if not isinstance(config.robot, str):
+        files.append(config.resolve(config.robot.urdf))
+    files.append(config.resolve(config.drives.dcf))
+    if config.cdi.enabled:
+        files.append(config.resolve(config.cdi.model))
+    return [f.resolve() for f in files]
 
 
 def _robot_spec(config: DaemonConfig) -> str | dict[str, str]:

@@ -11,7 +11,15 @@ import numpy as np
 
 SIGNALS_N = ("q", "dq_hat", "q_d", "q_r", "dq_r", "tau_c", "tau_ext_hat")
 """Per-joint signals recorded each cycle, shape (cycles, n)."""
-SIGNALS_1 = ("t", "mode", "compute_us", "fresh_mask")
+SIGNALS_1 = (
+    "t",
+    "mode",
+    "compute_us",
+    "fresh_mask",
+    "cdi_prediction",
+    "cdi_decision",
+    "cdi_confidence",
+)
 """Scalar signals recorded each cycle, shape (cycles,)."""
 
 
@@ -28,6 +36,10 @@ class CycleRecorder:
         self.data["mode"] = np.zeros(self.capacity, dtype=np.int8)
         self.data["compute_us"] = np.zeros(self.capacity, dtype=np.float32)
         self.data["fresh_mask"] = np.zeros(self.capacity, dtype=np.int64)
+        # CDI (safehrc.diagnosis class codes; FREE = 2 when no CDI runs)
+        self.data["cdi_prediction"] = np.full(self.capacity, 2, dtype=np.int8)
+        self.data["cdi_decision"] = np.full(self.capacity, 2, dtype=np.int8)
+        self.data["cdi_confidence"] = np.zeros(self.capacity, dtype=np.float32)
 
     def row(self) -> int:
         """Index of the row to fill for the next cycle (call ``commit`` after filling it)."""

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-STAGES = ("read", "decode", "estimate", "control", "write", "record", "compute")
+STAGES = ("read", "decode", "estimate", "diagnose", "control", "write", "record", "compute")
 """Per-cycle stages timed by the runtime; ``compute`` = decode..record (excludes waiting)."""
 
 

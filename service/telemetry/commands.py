@@ -6,10 +6,11 @@ The cycle takes at most one command per cycle in its record stage — ``if inbox
 empty — executes it there and stores the result on the command; the telemetry thread answers
 the query with it. Commands (DESIGN.md, Zenoh key space, ``…/cmd/*``):
 
-* ``reset`` — clear a latched FAULT (``Daemon.operator_reset``: drives re-enabled in the cycle);
-* ``mode`` ``{"task": "pause"}`` — hold the current reference (q_d frozen, q̇_d = q̈_d = 0);
-  ``{"task": "resume"}`` — continue the task from where it stopped (its time shifted by the
-  pause, so q_d is continuous).
+* ``reset`` — clear a latched STOPPED or FAULT (``Daemon.operator_reset``: after a FAULT the
+  drives are re-enabled in the cycle; then a smooth return to the task);
+* ``mode`` ``{"task": "pause"}`` — the task's clock ramps to rest (minimum jerk, the arm slows
+  down along its path and holds); ``{"task": "resume"}`` — it ramps back to the task's speed
+  from where it stopped (``control/reaction.py``).
 """
 
 from __future__ import annotations
@@ -19,9 +20,6 @@ import time
 from collections import deque
 from typing import TYPE_CHECKING, Any
 
-import numpy as np
-
-from safehrc.control.trajectory import Trajectory
 from safehrc.telemetry.auth import sign_command
 from safehrc.telemetry.wire import decode_json, encode_json
 
@@ -71,59 +69,24 @@ def execute(daemon: Daemon, command: PendingCommand) -> dict[str, Any]:
 
 
 # ------------------------------------------------------------------ pause / resume the task
-class HeldReference(Trajectory):
-    """The reference of a paused task: q_d where it was, at rest (q̇_d = q̈_d = 0) [rad]."""
-
-    def __init__(self, base: Trajectory, shift_s: float, paused_at_s: float) -> None:
-        self.base = base
-        self.shift_s = shift_s
-        self.paused_at_s = paused_at_s
-        self.q_d = base.q_d  # the same array: what the cycle last sampled stays put
-        self.dq_d = np.zeros_like(base.dq_d)
-        self.ddq_d = np.zeros_like(base.ddq_d)
-
-    def sample(self, t: float) -> None:
-        """Nothing moves while paused."""
-
-
-class ShiftedTask(Trajectory):
-    """The task after a pause: q_d(t − shift) [rad], the time spent paused taken out."""
-
-    def __init__(self, base: Trajectory, shift_s: float) -> None:
-        self.base = base
-        self.shift_s = shift_s
-        self.q_d = base.q_d
-        self.dq_d = base.dq_d
-        self.ddq_d = base.ddq_d
-
-    def sample(self, t: float) -> None:
-        self.base.sample(t - self.shift_s)
-
-
 def pause_task(daemon: Daemon) -> bool:
-    """Swap the daemon's task for a held reference (inside the cycle); False if paused."""
-    task = daemon.trajectory
-    if isinstance(task, HeldReference):
+    """Ramp the task's clock to rest (control/reaction.py); False if already paused."""
+    if not daemon.reaction.pause():
         return False
-    base, shift = (task.base, task.shift_s) if isinstance(task, ShiftedTask) else (task, 0.0)
-    daemon.trajectory = HeldReference(base, shift, daemon.t)
     daemon.events.append({"kind": "operator", "command": "pause", "t_s": round(daemon.t, 6)})
     return True
 
 
 def resume_task(daemon: Daemon) -> bool:
-    """Continue the task where it was paused; False if it was not paused."""
-    task = daemon.trajectory
-    if not isinstance(task, HeldReference):
+    """Ramp the task's clock back to its speed; False if it was not paused."""
+    if not daemon.reaction.resume():
         return False
-    shift = task.shift_s + (daemon.t - task.paused_at_s)
-    daemon.trajectory = ShiftedTask(task.base, shift)
     daemon.events.append({"kind": "operator", "command": "resume", "t_s": round(daemon.t, 6)})
     return True
 
 
 def task_state(daemon: Daemon) -> str:
-    return "paused" if isinstance(daemon.trajectory, HeldReference) else "running"
+    return "paused" if daemon.reaction.paused else "running"
 
 
 # ------------------------------------------------------------------ the operator's side

@@ -1,0 +1,311 @@
+"""``safehrc bench cdi``: the online CDI on held-out runs, against a threshold baseline.
+
+Held-out means nothing of it was seen in training: new seeds, new trajectories and new draws
+of the interaction generator (``safehrc.train_dataset.eval_scenarios``). Every run is
+``safehrc sim``'s lockstep pipeline with the shipped model in the loop and
+``reaction: {collision: report, contact: report}`` (classify and record, don't stop), so one
+run holds many events. Figures (SPEC §3 / issue 4 goals):
+
+* events identified correctly before they end (DESIGN.md: the first non-free decision during
+  the event has its class), per class; detection delay median / p95 [ms];
+* false alarms per 10 minutes of free motion — the interaction runs' free stretches and a
+  separate free-motion run including fast motion near the torque limits;
+* CDI compute per cycle [µs] (features + forward pass + diagnoser; the daemon's ``diagnose``
+  stage and a replay of the step alone);
+* the **baseline**: thresholds on the momentum-observer residual r (K_O = 100 s⁻¹, the way
+  collaborative arms do it: Franka's contact/collision torque thresholds, KUKA's collision
+  detection levels). Per cycle: collision if some |r_j| exceeds its collision level; contact
+  if some |r_j| exceeded its contact level for a dwell time without a collision; free
+  otherwise. Levels are the free-motion peak of |r_j| times factors, and factors and dwell are
+  tuned for event accuracy on *tuning* runs (their own seeds), never on the held-out ones.
+  The residual is replayed from each run's encoders and torques (``bench_observer.replay``),
+  exactly what a momentum observer in the daemon would have computed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from safehrc.config import DaemonConfig, MomentumConfig, ReactionConfig
+from safehrc.metrics import CDI_AFTER_S, align, cdi_metrics
+
+COLLISION, CONTACT, FREE = 0, 1, 2
+BASELINE_K_O = 100.0
+CONTACT_FACTORS = (1.0, 1.25, 1.5, 2.0, 3.0)
+COLLISION_FACTORS = (2.0, 3.0, 4.0, 6.0, 8.0, 12.0)
+DWELL_MS = (0, 10, 20, 40, 80)
+GOALS = {
+    "event_accuracy": 0.996,
+    "delay_ms_median": 20.0,
+    "delay_ms_p95": 40.0,
+    "false_alarms_per_10min": 1.0,
+    "compute_us_p99": 60.0,
+}
+
+
+# ----------------------------------------------------------------------------- baseline
+def threshold_decisions(
+    r: np.ndarray, contact_nm: np.ndarray, collision_nm: np.ndarray, dwell_cycles: int
+) -> np.ndarray:
+    """Causal per-cycle decisions (rows,) of the threshold baseline on residuals r (rows, n)."""
+    above = np.abs(r)
+    collision = (above > collision_nm).any(axis=1)
+    contact_raw = (above > contact_nm).any(axis=1)
+    if dwell_cycles > 0:
+        # run length of consecutive contact-level cycles, vectorised: index − last reset index
+        idx = np.arange(len(contact_raw))
+        resets = np.where(contact_raw, -1, idx)
+        last_reset = np.maximum.accumulate(np.where(resets >= 0, resets, -1))
+        run = idx - last_reset
+        contact = contact_raw & (run >= dwell_cycles)
+    else:
+        contact = contact_raw
+    out = np.full(len(r), FREE, dtype=np.int8)
+    out[contact] = CONTACT
+    out[collision] = COLLISION
+    return out
+
+
+def free_peak(r: np.ndarray, t: np.ndarray, events: Sequence[dict[str, Any]]) -> np.ndarray:
+    """max |r_j| over the free rows (outside every [onset, end + CDI_AFTER_S]), per joint."""
+    free = np.ones(len(t), dtype=bool)
+    for e in events:
+        free &= ~((t >= e["onset_s"]) & (t <= e["end_s"] + CDI_AFTER_S))
+    return np.abs(r[free]).max(axis=0) if free.any() else np.zeros(r.shape[1])
+
+
+@dataclasses.dataclass(frozen=True)
+class Baseline:
+    contact_nm: tuple[float, ...]
+    collision_nm: tuple[float, ...]
+    dwell_ms: int
+    contact_factor: float
+    collision_factor: float
+
+    def decide(self, r: np.ndarray, period_s: float) -> np.ndarray:
+        return threshold_decisions(
+            r,
+            np.asarray(self.contact_nm),
+            np.asarray(self.collision_nm),
+            round(self.dwell_ms * 1e-3 / period_s),
+        )
+
+
+def tune_baseline(runs: Sequence[dict[str, Any]], period_s: float) -> tuple[Baseline, float]:
+    """The grid's best factors and dwell for event accuracy on ``runs`` (ties: fewer alarms)."""
+    peak = np.max([free_peak(r["residual"], r["t"], r["events"]) for r in runs], axis=0)
+    best: tuple[float, int, Baseline] | None = None
+    for fc, fk, dwell in itertools.product(CONTACT_FACTORS, COLLISION_FACTORS, DWELL_MS):
+        if fk <= fc:
+            continue
+        base = Baseline(tuple(peak * fc), tuple(peak * fk), dwell, fc, fk)
+        correct = total = alarms = 0
+        for run in runs:
+            m = cdi_metrics(
+                run["t"], base.decide(run["residual"], period_s), run["events"], period_s
+            )
+            correct += sum(e["decision"] == e["truth"] for e in m["events"])
+            total += len(m["events"])
+            alarms += m["false_alarms"]
+        score = correct / max(1, total)
+        if best is None or (score, -alarms) > (best[0], -best[1]):
+            best = (score, alarms, base)
+    assert best is not None
+    return best[2], best[0]
+
+
+# ------------------------------------------------------------------------------- runs
+def report_only(config: DaemonConfig) -> DaemonConfig:
+    """The config of an evaluation run: classify and record, never stop (issue 4)."""
+    reaction = dataclasses.replace(ReactionConfig(), collision="report", contact="report")
+    return dataclasses.replace(config, reaction=reaction)
+
+
+def run_record(config: DaemonConfig, scenario: Any) -> dict[str, Any]:
+    """One lockstep run: decisions, events, residual of the baseline, stage timing."""
+    from safehrc.bench_observer import replay
+    from safehrc.estimation import make_observer
+    from safehrc.models.loader import load_robot_model
+    from safehrc.simulate import run_simulation
+
+    result = run_simulation(config, scenario, None, plots=False)
+    tel, truth = result.telemetry, result.truth
+    i_d, _ = align(tel, truth, config.period_s)
+    tel = {k: v[i_d] for k, v in tel.items()}
+    model = load_robot_model(_robot_spec(config), config.base_dir)
+    momentum = dataclasses.replace(
+        config.observer,
+        kind="momentum",
+        momentum=dataclasses.replace(MomentumConfig(), k_o=BASELINE_K_O),
+    )
+    residual = replay(make_observer(momentum, model, config.period_s), tel).tau_ext_hat
+    return {
+        "name": scenario.name,
+        "t": tel["t"],
+        "decision": tel["cdi_decision"],
+        "residual": residual,
+        "events": list(truth.get("events", [])),
+        "metrics": result.metrics,
+    }
+
+
+def _robot_spec(config: DaemonConfig) -> str | dict[str, str]:
+    robot = config.robot
+    return robot if isinstance(robot, str) else {"urdf": str(config.resolve(robot.urdf))}
+
+
+def aggregate(per_run: Sequence[dict[str, Any]], period_s: float) -> dict[str, Any]:
+    """Pooled figures over runs from each run's ``cdi_metrics``."""
+    events = [e for m in per_run for e in m["events"]]
+    correct = [e for e in events if e["decision"] == e["truth"]]
+    delays = [e["delay_ms"] for e in correct]
+    free_min = sum(m["free_minutes"] for m in per_run)
+    alarms = sum(m["false_alarms"] for m in per_run)
+    by_class: dict[str, dict[str, int]] = {}
+    for kind in ("collision", "contact"):
+        mine = [e for e in events if e["truth"] == kind]
+        by_class[kind] = {
+            "events": len(mine),
+            "correct": sum(e["decision"] == kind for e in mine),
+            "as_collision": sum(e["decision"] == "collision" for e in mine),
+            "as_contact": sum(e["decision"] == "contact" for e in mine),
+            "missed": sum(e["decision"] == "free" for e in mine),
+        }
+    return {
+        "events": len(events),
+        "correct": len(correct),
+        "event_accuracy": round(len(correct) / len(events), 4) if events else None,
+        "by_class": by_class,
+        "delay_ms_median": float(np.median(delays)) if delays else None,
+        "delay_ms_p95": float(np.percentile(delays, 95)) if delays else None,
+        "false_alarms": alarms,
+        "free_minutes": round(free_min, 2),
+        "false_alarms_per_10min": round(10.0 * alarms / free_min, 3) if free_min > 0 else None,
+    }
+
+
+def bench_cdi(
+    config: DaemonConfig,
+    *,
+    seconds: float | None = None,
+    log: Callable[[str], None] = print,
+    out_dir: Path | None = None,
+) -> dict[str, Any]:
+    """Run the held-out evaluation; ``seconds`` caps the simulated interaction time."""
+    from safehrc.diagnosis.runtime import bench_cdi_compute
+    from safehrc.train_dataset import eval_scenarios, free_motion_scenarios
+
+    cfg = report_only(config)
+    period = cfg.period_s
+    minutes = 30.0 if seconds is None else seconds / 60.0
+    wall0 = time.perf_counter()
+
+    def runs(scenarios: Sequence[Any], label: str) -> list[dict[str, Any]]:
+        out = []
+        for i, scenario in enumerate(scenarios):
+            out.append(run_record(cfg, scenario))
+            log(f"{label} {i + 1}/{len(scenarios)}: {scenario.name}")
+        return out
+
+    tuning = runs(eval_scenarios(cfg, seed=10_000, minutes=max(2.0, minutes / 5)), "tuning")
+    held_out = runs(eval_scenarios(cfg, seed=20_000, minutes=minutes), "held-out")
+    free = runs(free_motion_scenarios(cfg, seed=30_000, minutes=max(1.0, minutes / 3)), "free")
+    baseline, tuned_accuracy = tune_baseline(tuning, period)
+
+    def pooled(decide: Callable[[dict[str, Any]], np.ndarray], sets: Sequence[Any]) -> Any:
+        return aggregate(
+            [cdi_metrics(r["t"], decide(r), r["events"], period) for r in sets], period
+        )
+
+    cdi_decide = lambda r: r["decision"]  # noqa: E731
+    base_decide = lambda r: baseline.decide(r["residual"], period)  # noqa: E731
+    compute = bench_cdi_compute(cfg)
+    stage = [r["metrics"]["loop"]["stages_us"].get("diagnose", {}) for r in held_out]
+    figures: dict[str, Any] = {
+        "model": str(cfg.resolve(cfg.cdi.model)),
+        "cdi": {
+            "held_out": pooled(cdi_decide, held_out),
+            "free_motion": pooled(cdi_decide, free),
+        },
+        "baseline": {
+            "levels": dataclasses.asdict(baseline),
+            "tuning_event_accuracy": round(tuned_accuracy, 4),
+            "held_out": pooled(base_decide, held_out),
+            "free_motion": pooled(base_decide, free),
+        },
+        "compute_us": compute,
+        "diagnose_stage_us": {
+            "p99_max_over_runs": max((s.get("p99", 0.0) for s in stage), default=None)
+        },
+        "runs": {
+            "tuning": [r["name"] for r in tuning],
+            "held_out": [r["name"] for r in held_out],
+            "free_motion": [r["name"] for r in free],
+        },
+        "wall_s": round(time.perf_counter() - wall0, 1),
+    }
+    figures["goals"] = evaluate_goals(figures)
+    print_table(figures, log)
+    return figures
+
+
+def _free_alarm_rate(figures: dict[str, Any], who: str) -> float | None:
+    """False alarms per 10 min over the held-out runs' free stretches and the free runs."""
+    sets = (figures[who]["held_out"], figures[who]["free_motion"])
+    minutes = sum(s["free_minutes"] for s in sets)
+    return round(10.0 * sum(s["false_alarms"] for s in sets) / minutes, 3) if minutes else None
+
+
+def evaluate_goals(figures: dict[str, Any]) -> list[dict[str, Any]]:
+    held = figures["cdi"]["held_out"]
+    base = figures["baseline"]["held_out"]
+    rate = _free_alarm_rate(figures, "cdi")
+    goals = [
+        ("≥ 400 held-out events", held["events"] >= 400, held["events"]),
+        ("event accuracy ≥ 99.6 %", (held["event_accuracy"] or 0) >= 0.996, held["event_accuracy"]),
+        ("median delay ≤ 20 ms", (held["delay_ms_median"] or 1e9) <= 20.0, held["delay_ms_median"]),
+        ("p95 delay ≤ 40 ms", (held["delay_ms_p95"] or 1e9) <= 40.0, held["delay_ms_p95"]),
+        ("≤ 1 false alarm / 10 min", rate is not None and rate <= 1.0, rate),
+        (
+            "CDI compute p99 ≤ 60 µs",
+            figures["compute_us"].get("p99", 1e9) <= 60.0,
+            figures["compute_us"].get("p99"),
+        ),
+        (
+            "better than the threshold baseline",
+            (held["event_accuracy"] or 0) > (base["event_accuracy"] or 0),
+            {"cdi": held["event_accuracy"], "baseline": base["event_accuracy"]},
+        ),
+    ]
+    return [{"goal": g, "met": bool(m), "value": v} for g, m, v in goals]
+
+
+def print_table(figures: dict[str, Any], log: Callable[[str], None]) -> None:
+    rows = [("CDI", figures["cdi"]), ("threshold baseline", figures["baseline"])]
+    log(
+        f"{'':20} {'events':>7} {'acc %':>7} {'coll ok':>8} {'cont ok':>8} {'med ms':>7} "
+        f"{'p95 ms':>7} {'FA/10min':>9}"
+    )
+    for name, block in rows:
+        h = block["held_out"]
+        c, k = h["by_class"]["collision"], h["by_class"]["contact"]
+        rate = _free_alarm_rate(figures, "cdi" if name == "CDI" else "baseline")
+        log(
+            f"{name:20} {h['events']:>7} {100 * (h['event_accuracy'] or 0):>7.2f} "
+            f"{c['correct']:>4}/{c['events']:<3} {k['correct']:>4}/{k['events']:<3} "
+            f"{_fmt(h['delay_ms_median']):>7} {_fmt(h['delay_ms_p95']):>7} {_fmt(rate):>9}"
+        )
+    log(f"CDI compute per cycle: {figures['compute_us']}")
+    for g in figures["goals"]:
+        log(f"  [{'met' if g['met'] else 'NOT met'}] {g['goal']}: {g['value']}")
+
+
+def _fmt(v: float | None) -> str:
+    return "-" if v is None else f"{v:.1f}"

@@ -1,0 +1,241 @@
+"""Reaction modes of the CDI (SPEC §3, Sec. 4.5.2) and the reference they give the controller.
+
+    collision ⇒ STOPPED    hold q_r = q_c, the position at detection; latched until an
+                           (authenticated) operator reset
+    contact   ⇒ COMPLIANT  sensorless admittance (3.50) on τ̂_d around the held task reference:
+                           q̇_r = q̇_d + K_d⁻¹ (K_p (q_d − q_r) + τ̂_d)
+    free      ⇒ NOMINAL    the task, q_r = q_d
+
+The task's clock stops while the arm is STOPPED or COMPLIANT (a person is touching it: the task
+waits where it was) and restarts with a *return*: over ``return_s`` the task clock's rate r and
+a blend weight s both follow the minimum-jerk profile s(τ) = 10τ³ − 15τ⁴ + 6τ⁵, and the offset
+e₀ between the held reference and the task fades out:
+
+    q_r = q_d(t_task) + (1 − s) e₀,   q̇_r = r q̇_d − ṡ e₀,   q̈_r = r² q̈_d + ṙ q̇_d − s̈ e₀
+
+so q_r, q̇_r and q̈_r are continuous and the task resumes at its own speed from where it
+stopped, like an industrial speed override. COMPLIANT returns after ``release_s`` of
+consecutive free decisions; STOPPED only after a reset. The operator's pause and resume
+(``…/cmd/mode``) are the same ramp of r to 0 and back: the arm slows to rest along its path.
+
+Pure step, preallocated outputs, T a parameter. The admittance is discretised implicitly (the
+offset e = q_r − q_d obeys ė = K_d⁻¹ (−K_p e + τ̂_d)), unconditionally stable for any gains.
+"""
+
+from __future__ import annotations
+
+from enum import IntEnum
+from typing import Protocol
+
+import numpy as np
+
+from safehrc.config import ReactionConfig
+
+COLLISION, CONTACT, FREE = 0, 1, 2
+"""CDI class codes (safehrc.diagnosis.CLASSES order)."""
+
+
+class Reaction(IntEnum):
+    NOMINAL = 1
+    COMPLIANT = 2
+    STOPPED = 3
+
+
+class TaskReference(Protocol):
+    q_d: np.ndarray
+    dq_d: np.ndarray
+    ddq_d: np.ndarray
+
+    def sample(self, t: float) -> None: ...
+
+
+def min_jerk(tau: float) -> tuple[float, float, float]:
+    """s, ds/dτ, d²s/dτ² of s(τ) = 10τ³ − 15τ⁴ + 6τ⁵ on τ ∈ [0, 1] (clamped outside)."""
+    if tau <= 0.0:
+        return 0.0, 0.0, 0.0
+    if tau >= 1.0:
+        return 1.0, 0.0, 0.0
+    t2 = tau * tau
+    s = t2 * tau * (10.0 + tau * (-15.0 + 6.0 * tau))
+    ds = 30.0 * t2 * (1.0 - tau) ** 2
+    dds = 60.0 * tau * (1.0 - tau) * (1.0 - 2.0 * tau)
+    return s, ds, dds
+
+
+class ReactionModes:
+    """Mode machine + reference shaping by mode; ``on_decision`` then ``reference`` per cycle.
+
+    The task clock's rate r moves between 0 and 1 only through minimum-jerk *ramps* (a return
+    from STOPPED/COMPLIANT/FAULT, an operator pause or resume), each of ``return_s``; a ramp
+    also fades out an offset e₀ between the held reference and the task (module docstring).
+    """
+
+    def __init__(self, config: ReactionConfig, dof: int, period_s: float) -> None:
+        self.config = config
+        self.period_s = float(period_s)
+        self.mode = Reaction.NOMINAL
+        self.task_t = -self.period_s
+        """The task's own clock [s] (0 at the first cycle): stops while STOPPED/COMPLIANT."""
+        self.rate = 1.0
+        """The task clock's rate r: 1 running, 0 paused by the operator."""
+        self.paused = False
+        self.q_r = np.zeros(dof)
+        self.dq_r = np.zeros(dof)
+        self.ddq_r = np.zeros(dof)
+        self._offset = np.zeros(dof)  # e = q_r − q_d (COMPLIANT) or e₀ of a ramp
+        self._offset_rate = np.zeros(dof)
+        self._hold = np.zeros(dof)  # q_c of STOPPED
+        self._ramp: tuple[float, float, float] | None = None  # (τ ∈ [0, 1], r₀, r₁)
+        self._free_cycles = 0
+        self._release_cycles = max(1, round(config.release_s / period_s))
+        k_ratio = config.admittance_kp / config.admittance_kd
+        self._adm_decay = 1.0 / (1.0 + period_s * k_ratio)  # implicit Euler of ė = −(K_p/K_d) e
+        self._adm_gain = period_s / config.admittance_kd
+        self._task: TaskReference | None = None
+
+    # ------------------------------------------------------------ transitions
+    def bind(self, task: TaskReference) -> None:
+        """The task reference q_d(t) to shape (the daemon's trajectory)."""
+        self._task = task
+
+    def on_decision(self, decision: int, q: np.ndarray) -> Reaction:
+        """The CDI's κ* of this cycle → the mode (call before ``reference``)."""
+        cfg = self.config
+        if decision == COLLISION and cfg.collision == "stop":
+            if self.mode is not Reaction.STOPPED:
+                self.mode = Reaction.STOPPED
+                self._hold[:] = q
+                self._ramp = None
+            return self.mode
+        if self.mode is Reaction.STOPPED:
+            return self.mode  # latched until reset()
+        if decision == CONTACT and cfg.contact == "compliant":
+            self._free_cycles = 0
+            if self.mode is not Reaction.COMPLIANT:
+                self.mode = Reaction.COMPLIANT
+                # The admittance starts from the reference the controller has now (no jump).
+                np.subtract(self.q_r, self._bound().q_d, out=self._offset)
+                self._ramp = None
+            return self.mode
+        if self.mode is Reaction.COMPLIANT:
+            self._free_cycles += 1
+            if self._free_cycles >= self._release_cycles:
+                self._begin_return()
+        return self.mode
+
+    def reset(self) -> bool:
+        """Operator reset of a latched STOPPED: return to the task; False if not STOPPED."""
+        if self.mode is not Reaction.STOPPED:
+            return False
+        np.subtract(self._hold, self._bound().q_d, out=self._offset)
+        self._begin_return()
+        return True
+
+    def resume_from(self, q: np.ndarray) -> None:
+        """Return to the task from the arm's position q (after a FAULT was reset)."""
+        task = self._bound()
+        task.sample(max(self.task_t, 0.0))
+        self.q_r[:] = q
+        np.subtract(q, task.q_d, out=self._offset)
+        self._begin_return()
+
+    def pause(self) -> bool:
+        """Operator pause: the task clock ramps to rest along the path; False if paused."""
+        if self.paused:
+            return False
+        self.paused = True
+        self._start_ramp(0.0)
+        return True
+
+    def resume(self) -> bool:
+        """Operator resume: the task clock ramps back to its speed; False if not paused."""
+        if not self.paused:
+            return False
+        self.paused = False
+        self._start_ramp(1.0)
+        return True
+
+    def _begin_return(self) -> None:
+        self.mode = Reaction.NOMINAL
+        self._free_cycles = 0
+        self.rate = 0.0
+        self._ramp = None
+        self._start_ramp(0.0 if self.paused else 1.0, keep_offset=True)
+
+    def _start_ramp(self, rate_to: float, *, keep_offset: bool = False) -> None:
+        if not keep_offset and self._ramp is not None:
+            self._offset *= 1.0 - min_jerk(self._ramp[0])[0]  # what is left of e₀ now
+        elif not keep_offset:
+            self._offset[:] = 0.0
+        self._ramp = (0.0, self.rate, rate_to)
+
+    def _bound(self) -> TaskReference:
+        if self._task is None:
+            raise RuntimeError("ReactionModes.bind(task) must be called before use")
+        return self._task
+
+    # ------------------------------------------------------------- reference
+    def reference(self, tau_ext_hat: np.ndarray) -> None:
+        """Advance the task clock and fill q_r, q̇_r, q̈_r for this cycle's mode."""
+        task = self._bound()
+        if self.mode is Reaction.STOPPED:
+            task.sample(self.task_t)
+            self.q_r[:] = self._hold
+            self.dq_r[:] = 0.0
+            self.ddq_r[:] = 0.0
+        elif self.mode is Reaction.COMPLIANT:
+            task.sample(self.task_t)  # the task waits: q_d held
+            self._admittance(task, tau_ext_hat)
+        elif self._ramp is None:
+            self.task_t += self.rate * self.period_s
+            task.sample(self.task_t)
+            np.copyto(self.q_r, task.q_d)
+            np.multiply(task.dq_d, self.rate, out=self.dq_r)
+            np.multiply(task.ddq_d, self.rate * self.rate, out=self.ddq_r)
+        else:
+            self._ramp_step(task)
+
+    def _admittance(self, task: TaskReference, tau_ext_hat: np.ndarray) -> None:
+        """(3.50) around the held q_d: e⁺ = (e + T/K_d τ̂_d) / (1 + T K_p/K_d) (implicit)."""
+        e, de = self._offset, self._offset_rate
+        np.multiply(tau_ext_hat, self._adm_gain, out=de)
+        de += e
+        de *= self._adm_decay
+        de -= e  # the change of e over this cycle
+        e += de
+        de /= self.period_s
+        np.add(task.q_d, e, out=self.q_r)
+        self.dq_r[:] = de
+        np.multiply(de, -self.config.admittance_kp / self.config.admittance_kd, out=self.ddq_r)
+
+    def _ramp_step(self, task: TaskReference) -> None:
+        assert self._ramp is not None
+        T, duration = self.period_s, self.config.return_s
+        tau, r0, r1 = self._ramp
+        tau = min(1.0, tau + T / duration)
+        s, ds, dds = min_jerk(tau)
+        ds /= duration  # d/dt
+        dds /= duration * duration
+        self.rate = r0 + (r1 - r0) * s
+        drate = (r1 - r0) * ds
+        self.task_t += self.rate * T
+        task.sample(self.task_t)
+        e0 = self._offset
+        np.multiply(e0, 1.0 - s, out=self.q_r)
+        self.q_r += task.q_d
+        np.multiply(task.dq_d, self.rate, out=self.dq_r)
+        self.dq_r -= ds * e0
+        np.multiply(task.ddq_d, self.rate * self.rate, out=self.ddq_r)
+        self.ddq_r += drate * task.dq_d
+        self.ddq_r -= dds * e0
+        if tau >= 1.0:
+            self._ramp = None
+            self.rate = r1
+            e0[:] = 0.0
+        else:
+            self._ramp = (tau, r0, r1)
+
+    @property
+    def returning(self) -> bool:
+        """A ramp (return, pause or resume) is under way."""
+        return self._ramp is not None

@@ -1,0 +1,138 @@
+"""Adaptive super-twisting controller on the shaped reference (SPEC §4, Ch. 5).
+
+    τ = M̂(q)(q̈_r − c ė + u) + Ĉ(q, q̇) q̇ + Ĝ(q) + F̂(q̇) − τ̂_d                (5.28)
+    σ = ė + c e,  e = q − q_r                                                  (5.8)
+    u = −A |σ|^½ sgn(σ) − Γ ∫ sgn(σ) dt          (element-wise)                 (5.7)
+    γ̇_i = ϱ_i sgn(σ_i) ∫ sgn(σ_i) dt   if ‖σ‖ ≥ σ0,   −κ γ_i otherwise          (5.25)
+
+q̇ (and so ė) is the observer's q̂̇ (encoders only). Discretisation: forward Euler at T, u_k
+uses ∫sgn σ up to k−1, then the integral and γ advance (explicit, as the ST's standard
+discrete form); γ is clamped to [γ_min, γ_max] (bounded by construction, and reported).
+
+Beyond the dissertation, both switchable in config:
+
+* ``feedforward_tau_ext``: − τ̂_d, the observer's lumped external/unmodelled torque, so the ST
+  only has to reject the estimation residual (a 10 N·m push is η ≈ 20–170 rad/s² on the
+  planar arm; the integral term with Sec. 5.5's gains needs ≈ 1 s to build that up).
+* ``anti_windup``: conditional integration — a joint whose torque is at its drive's limit
+  and whose integral would push further into the limit keeps its ∫sgn σ and γ this cycle.
+
+Shapes: q, q̇, q_r, q̇_r, q̈_r, τ (n,) [rad, rad/s, rad/s², N·m]. Work arrays preallocated.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from safehrc.config import SuperTwistingConfig
+from safehrc.models.base import RobotModel
+from safehrc.models.friction import FrictionModel
+
+
+def adapt_gain(
+    gamma: np.ndarray,
+    sigma: np.ndarray,
+    integral: np.ndarray,
+    frozen: np.ndarray | None,
+    params: SuperTwistingConfig,
+    period_s: float,
+) -> None:
+    """One Euler step of (5.25) in place on γ (n,), clamped to [γ_min, γ_max]; joints with
+    ``frozen`` set keep their γ (anti-windup). ``integral`` is ∫sgn σ up to this step."""
+    norm = math.sqrt(float(sigma @ sigma))
+    if norm >= params.sigma0:
+        step = np.sign(sigma) * integral
+        step *= params.rho * period_s
+    else:
+        step = gamma * (-params.kappa * period_s)
+    if frozen is not None:
+        step[frozen] = 0.0
+    gamma += step
+    np.clip(gamma, params.gamma_min, params.gamma_max, out=gamma)
+
+
+class SuperTwistingController:
+    """Pure step ``torque(q, dq, q_r, dq_r, ddq_r, tau_ext=None) -> τ`` [N·m] (n,)."""
+
+    def __init__(
+        self,
+        model: RobotModel,
+        params: SuperTwistingConfig,
+        period_s: float,
+        torque_limit: np.ndarray,
+        friction: FrictionModel | None = None,
+    ) -> None:
+        n = model.dof
+        self.model = model
+        self.params = params
+        self.period_s = float(period_s)
+        self.torque_limit = np.asarray(torque_limit, dtype=float)
+        self.friction = friction
+        self.gamma = np.zeros(n)
+        self.integral = np.zeros(n)  # ∫ sgn σ dt [s]
+        self.sigma = np.zeros(n)
+        self.saturated = np.zeros(n, dtype=bool)
+        self.tau = np.zeros(n)
+        self._e = np.zeros(n)
+        self._de = np.zeros(n)
+        self._sgn = np.zeros(n)
+        self._u = np.zeros(n)
+        self._acc = np.zeros(n)
+        self._f = np.zeros(n)
+        self.reset()
+
+    def reset(self) -> None:
+        """γ = γ(0), ∫sgn σ = 0 (a new task or a mode change that restarts tracking)."""
+        self.gamma.fill(self.params.gamma_initial)
+        self.integral.fill(0.0)
+        self.sigma.fill(0.0)
+        self.saturated.fill(False)
+
+    def torque(
+        self,
+        q: np.ndarray,
+        dq: np.ndarray,
+        q_r: np.ndarray,
+        dq_r: np.ndarray,
+        ddq_r: np.ndarray,
+        tau_ext: np.ndarray | None = None,
+    ) -> np.ndarray:
+        p = self.params
+        np.subtract(q, q_r, out=self._e)
+        np.subtract(dq, dq_r, out=self._de)
+        np.multiply(self._e, p.c, out=self.sigma)
+        self.sigma += self._de  # (5.8)
+        np.sign(self.sigma, out=self._sgn)
+        # (5.7): u = −α |σ|^½ sgn σ − γ ∫sgn σ
+        np.abs(self.sigma, out=self._u)
+        np.sqrt(self._u, out=self._u)
+        self._u *= self._sgn
+        self._u *= -p.alpha
+        self._u -= self.gamma * self.integral
+        # (5.28)
+        np.multiply(self._de, -p.c, out=self._acc)
+        self._acc += ddq_r
+        self._acc += self._u
+        mass = self.model.mass_matrix(q)
+        np.dot(mass, self._acc, out=self.tau)
+        self.tau += self.model.coriolis_vector(q, dq)
+        self.tau += self.model.gravity(q)
+        if self.friction is not None:
+            self.tau += self.friction.torque(dq, out=self._f)
+        if p.feedforward_tau_ext and tau_ext is not None:
+            self.tau -= tau_ext
+        frozen: np.ndarray | None = None
+        if p.anti_windup:
+            # the integral's next step moves τ_i by −M̂_ii γ_i T sgn σ_i: freeze it when τ_i
+            # is at the limit and that step would push further into it
+            np.greater_equal(np.abs(self.tau), self.torque_limit, out=self.saturated)
+            self.saturated &= np.sign(self.tau) == -self._sgn
+            frozen = self.saturated
+        adapt_gain(self.gamma, self.sigma, self.integral, frozen, p, self.period_s)
+        step = self._sgn * self.period_s
+        if frozen is not None:
+            step[frozen] = 0.0
+        self.integral += step
+        return self.tau

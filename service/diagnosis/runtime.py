@@ -1,0 +1,325 @@
+"""``CdiRuntime``: the CDI as the daemon runs it, once per cycle after the estimator (SPEC §3,
+CDI contract "Runtime API").
+
+    cdi = CdiRuntime.load(path, n_joints, period_s)   # ConfigError on a bad/mismatching file
+    cdi.update(tau_ext_hat)     # features of the last l samples → r_k → diagnoser → (κ*, ι)
+    cdi.prediction, cdi.decision, cdi.confidence, cdi.reset()
+
+Per cycle: push τ̂_d into the feature ring; once the window is full, the selected features
+(``features.IncrementalFeatures``), the classifier's probabilities (``classifier.ForwardPass``)
+and r_k = argmax; then the online diagnoser (``diagnoser.OnlineDiagnoser``). All arrays are
+preallocated at load; nothing is read from disk, logged or timed inside ``update``.
+
+``bench_cdi_compute()`` measures the per-cycle compute (``safehrc bench cdi`` can call it).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from safehrc.diagnosis import CLASSES, COLLISION, CONTACT, FREE
+from safehrc.diagnosis.classifier import MODEL_VERSION, ForwardPass, read_npz
+from safehrc.diagnosis.diagnoser import DiagnoserModel, OnlineDiagnoser, Rule
+from safehrc.diagnosis.features import IncrementalFeatures, parse_feature
+from safehrc.errors import ConfigError
+
+if TYPE_CHECKING:
+    from safehrc.config import CdiConfig, DaemonConfig
+
+
+class CdiRuntime:
+    """Online collision detection and identification over τ̂_d (n joints) at period T."""
+
+    def __init__(
+        self,
+        meta: dict[str, Any],
+        forward: ForwardPass,
+        diagnoser: OnlineDiagnoser,
+        features: IncrementalFeatures,
+    ) -> None:
+        self.meta = meta
+        self.forward = forward
+        self.diagnoser = diagnoser
+        self.features = features
+        self.prediction = FREE
+        """r_k: this cycle's classifier output (FREE until the window is full)."""
+        self.proba: NDArray[np.float64] = np.array([0.0, 0.0, 1.0])
+        """p(r | window) of this cycle (a preallocated array, overwritten every cycle)."""
+        self.invalid_input = False
+        """True if τ̂_d was not finite this cycle (the prediction is then FREE)."""
+
+    # ---------------------------------------------------------------- construction
+    @classmethod
+    def load(
+        cls,
+        path: str | Path,
+        n_joints: int,
+        period_s: float,
+        config: CdiConfig | None = None,
+    ) -> CdiRuntime:
+        """Load a model file written by ``safehrc train fit``; check it fits this robot and T.
+
+        ``config`` (the daemon's ``cdi:`` section) chooses the diagnoser rule, s and
+        thresholds; without it: the Bayesian rule, s from the model file, no threshold.
+        """
+        file = str(path)
+        arrays, meta = read_npz(path)
+        window = _check_meta(meta, file, n_joints, period_s)
+        forward = ForwardPass(arrays, meta["model"], file)
+        names = meta["features"]
+        if forward.n_features != len(names):
+            raise ConfigError(
+                file, "meta.features", f"{forward.n_features} names (scaler size)", len(names)
+            )
+        features = IncrementalFeatures(names, n_joints, window, 1.0 / float(meta["period_s"]))
+        dmodel = _diagnoser_model(meta, file)
+        s = int(meta["diagnoser"].get("s", 5))
+        rule: Rule = "bayes"
+        votes = (4, 2)
+        min_confidence = 0.0
+        if config is not None:
+            s, rule = config.s, config.rule
+            votes = (config.collision_votes, config.contact_votes)
+            min_confidence = config.min_confidence
+        diagnoser = OnlineDiagnoser(
+            dmodel,
+            period_s,
+            window,
+            s=s,
+            rule=rule,
+            collision_votes=votes[0],
+            contact_votes=votes[1],
+            min_confidence=min_confidence,
+        )
+        return cls(meta, forward, diagnoser, features)
+
+    # ---------------------------------------------------------------- the cycle
+    def update(self, tau_ext_hat: NDArray[np.floating]) -> int:
+        """One cycle: τ̂_d (n,) [N·m] in; returns κ* (also ``decision``)."""
+        feats = self.features
+        feats.push(tau_ext_hat)
+        prediction = FREE
+        self.invalid_input = False
+        if feats.full:
+            p = self.forward.proba(feats.compute())
+            self.proba = p
+            p0, p1, p2 = float(p[0]), float(p[1]), float(p[2])
+            if math.isnan(p0 + p1 + p2):
+                self.invalid_input = True
+            elif p0 >= p1 and p0 >= p2:
+                prediction = COLLISION
+            elif p1 >= p2:
+                prediction = CONTACT
+        self.prediction = prediction
+        return self.diagnoser.update(prediction)
+
+    @property
+    def decision(self) -> int:
+        """κ*: the online diagnoser's class code (safehrc.diagnosis.CLASSES)."""
+        return self.diagnoser.decision
+
+    @property
+    def confidence(self) -> float:
+        """ι = p(κ* | R, b), (4.6)."""
+        return self.diagnoser.confidence
+
+    @property
+    def bias_ms(self) -> float:
+        """The diagnoser's estimate of the time since the current event began [ms]; −1 = none."""
+        return self.diagnoser.bias_ms
+
+    def reset(self) -> None:
+        """Clear the window and the prediction history (after an operator reset)."""
+        self.features.reset()
+        self.diagnoser.reset()
+        self.prediction = FREE
+
+
+def check_model_file(path: str | Path, n_joints: int, period_s: float) -> None:
+    """Raise ConfigError unless ``path`` is a usable model for n joints at period T."""
+    CdiRuntime.load(path, n_joints, period_s)
+
+
+def _check_meta(meta: dict[str, Any], file: str, n_joints: int, period_s: float) -> int:
+    """Version, classes, window, period and joints of the model against this robot."""
+    if meta.get("version") != MODEL_VERSION:
+        raise ConfigError(
+            file, "meta.version", f"model file version {MODEL_VERSION}", meta.get("version")
+        )
+    if tuple(meta.get("classes", ())) != CLASSES:
+        raise ConfigError(file, "meta.classes", f"the classes {list(CLASSES)}", meta.get("classes"))
+    window = meta.get("window")
+    if not isinstance(window, int) or window < 4 or window % 2:
+        raise ConfigError(file, "meta.window", "an even window length ≥ 4", window)
+    model_period = meta.get("period_s")
+    if not isinstance(model_period, int | float) or abs(model_period - period_s) > 1e-9:
+        raise ConfigError(
+            file,
+            "meta.period_s",
+            f"the daemon's period {period_s:g} s (retrain at this rate)",
+            model_period,
+        )
+    joints = meta.get("joints")
+    if not isinstance(joints, list) or len(joints) != n_joints:
+        raise ConfigError(file, "meta.joints", f"a model for {n_joints} joints", joints)
+    names = meta.get("features")
+    if not isinstance(names, list) or not names:
+        raise ConfigError(file, "meta.features", "a non-empty list of feature names", names)
+    for i, name in enumerate(names):
+        try:
+            k, _ = parse_feature(str(name))
+        except ValueError:
+            raise ConfigError(file, f"meta.features[{i}]", "a name like j2.mean", name) from None
+        if k >= n_joints:
+            raise ConfigError(file, f"meta.features[{i}]", f"a joint ≤ {n_joints}", name)
+    if not isinstance(meta.get("model"), dict):
+        raise ConfigError(file, "meta.model", "a model description", meta.get("model"))
+    if not isinstance(meta.get("diagnoser"), dict):
+        raise ConfigError(file, "meta.diagnoser", "diagnoser likelihoods", meta.get("diagnoser"))
+    return window
+
+
+def _diagnoser_model(meta: dict[str, Any], file: str) -> DiagnoserModel:
+    d = meta["diagnoser"]
+    try:
+        model = DiagnoserModel(
+            bias_ms=tuple(float(b) for b in d["bias_ms"]),
+            likelihood=tuple(
+                tuple(tuple(float(p) for p in row) for row in m) for m in d["likelihood"]
+            ),
+            prior=tuple(float(p) for p in d["prior"]),
+            onset_lag_ms=float(d.get("onset_lag_ms", 0.0)),
+        )
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ConfigError(file, "meta.diagnoser", "bias_ms, likelihood, prior", str(exc)) from None
+    problem = model.check()
+    if problem:
+        raise ConfigError(file, "meta.diagnoser", problem, "an inconsistent table")
+    return model
+
+
+# ---------------------------------------------------------------- benchmark
+def _percentiles(samples_ns: NDArray[np.int64]) -> dict[str, float]:
+    us = samples_ns.astype(np.float64) / 1e3
+    return {
+        "p50_us": float(np.percentile(us, 50)),
+        "p99_us": float(np.percentile(us, 99)),
+        "max_us": float(us.max()),
+        "mean_us": float(us.mean()),
+    }
+
+
+def bench_cdi_compute(
+    source: DaemonConfig | str | Path | None = None,
+    n_joints: int = 3,
+    period_s: float = 0.001,
+    cycles: int = 20_000,
+    seed: int = 0,
+    priority: int | None = None,
+) -> dict[str, Any]:
+    """Per-cycle CDI compute (features + forward pass + diagnoser) [µs] on a synthetic τ̂_d
+    with events, after the window is full; also each stage alone.
+
+    ``source``: a daemon config (its ``cdi:`` model and knobs, joints, period and realtime
+    priority), a model file (with ``n_joints``, ``period_s``), or None for the shipped model.
+    ``priority``: run the timed loops under SCHED_FIFO at this priority (a config's
+    ``realtime.priority`` by default) with the garbage collector off, as the daemon's cycle
+    runs; the policy granted is reported. Figures are this machine's; compare ratios."""
+    import gc
+
+    from safehrc.config import PROJECT_ROOT, DaemonConfig
+
+    if isinstance(source, DaemonConfig):
+        path = source.resolve(source.cdi.model)
+        n_joints, period_s = source.dof, source.period_s
+        cdi = CdiRuntime.load(path, n_joints, period_s, source.cdi)
+        if priority is None:
+            priority = source.realtime.priority
+    else:
+        path = Path(source) if source is not None else PROJECT_ROOT / "config/cdi_model.npz"
+        cdi = CdiRuntime.load(path, n_joints, period_s)
+    window = cdi.features.window
+    rng = np.random.default_rng(seed)
+    t = np.arange(cycles + window) * period_s
+    tau = 0.3 * rng.standard_normal((t.size, n_joints)) + np.sin(2 * np.pi * 0.5 * t)[:, None]
+    for onset in range(window + 500, t.size - 600, 1500):  # alternate collision-/contact-like
+        k = np.arange(600)
+        if (onset // 1500) % 2:
+            tau[onset : onset + 600] += (8 * np.exp(-k / 40) * np.sin(2 * np.pi * 15 * k * 1e-3))[
+                :, None
+            ]
+        else:
+            tau[onset : onset + 600] += (6 * np.sin(np.pi * k / 600) ** 2)[:, None]
+    for i in range(window):
+        cdi.update(tau[i])
+    policy = "SCHED_OTHER"
+    if priority is not None:
+        from safehrc.runtime.realtime import sched_fifo
+
+        granted = sched_fifo(priority)
+        policy = granted.detail if granted.ok else f"SCHED_OTHER ({granted.detail})"
+    gc_was_enabled = gc.isenabled()
+    gc.disable()
+    try:
+        figures = _timed_loops(cdi, tau, window, cycles)
+    finally:
+        if gc_was_enabled:
+            gc.enable()
+        if priority is not None:
+            from safehrc.runtime.realtime import reset_scheduler
+
+            reset_scheduler()
+    return {
+        "model": str(path),
+        "n_joints": n_joints,
+        "n_features": len(cdi.features.selected),
+        "family": cdi.meta["model"].get("family"),
+        "cycles": cycles,
+        "policy": policy,
+        **figures,
+    }
+
+
+def _timed_loops(
+    cdi: CdiRuntime, tau: NDArray[np.float64], window: int, cycles: int
+) -> dict[str, Any]:
+    """The timed part of ``bench_cdi_compute``."""
+    total = np.empty(cycles, dtype=np.int64)
+    feat = np.empty(cycles, dtype=np.int64)
+    fwd = np.empty(cycles, dtype=np.int64)
+    diag = np.empty(cycles, dtype=np.int64)
+    clock = time.perf_counter_ns
+    decisions = [0, 0, 0]
+    for i in range(cycles):
+        x = tau[window + i]
+        t0 = clock()
+        cdi.update(x)
+        t1 = clock()
+        total[i] = t1 - t0
+        decisions[cdi.decision] += 1
+    # stages alone, on the same signal (a second pass over a fresh runtime's state)
+    features, forward, diagnoser = cdi.features, cdi.forward, cdi.diagnoser
+    for i in range(cycles):
+        x = tau[window + i]
+        t0 = clock()
+        features.push(x)
+        v = features.compute()
+        t1 = clock()
+        forward.proba(v)
+        t2 = clock()
+        diagnoser.update(i % 3)
+        t3 = clock()
+        feat[i], fwd[i], diag[i] = t1 - t0, t2 - t1, t3 - t2
+    return {
+        "update": _percentiles(total),
+        "features": _percentiles(feat),
+        "forward": _percentiles(fwd),
+        "diagnoser": _percentiles(diag),
+        "decisions": dict(zip(CLASSES, decisions, strict=True)),
+    }

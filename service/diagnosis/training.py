@@ -1,0 +1,700 @@
+"""``safehrc train fit``: feature selection, model validation, test and export of the CDI
+classifier and the diagnoser's likelihoods (SPEC §3; dissertation Sec. 4.3–4.4).
+
+Steps, on a data set file of the CDI contract (``safehrc train dataset``):
+
+1. Features (``features.batch_features``) of every window. *Training windows* are the b = l
+   event windows and the free windows (SPEC §3); *b-windows* are the event windows at
+   b = 10, 20, …, 300 ms.
+2. Selection on the training split only (Sec. 4.3.2; ``selection``): Spearman correlation
+   between the 18 n features and ReliefF importance (a small numpy ReliefF, ``selection.relieff``
+   — skrebate's builds an N × N distance matrix, 6 GB at this size). X⁺ = all features, X* =
+   selected, X⁻ = the dissertation's minimum set (X*'s feature kinds on its most important joint
+   only).
+3. Model grid of Tab. 4.1 with k-fold cross-validation by group (StratifiedGroupKFold: the
+   windows of one event never fall on both sides), for X⁺, X*, X⁻; a table like Tab. 4.2 (best
+   CV accuracy per family × feature set). ``--grid full`` is Tab. 4.1 (hours on 2 cores),
+   ``medium`` a thinned Tab. 4.1, ``reduced`` (default, tests) a handful of models.
+4. The chosen model — the best CV score among the families that export exactly
+   (``classifier.EXPORTABLE``: MLP, LDA; kNN and SVM are validated but not exportable, see
+   ``classifier``), ties within ``--tie-tolerance`` going to fewer features — is refitted on
+   the whole training split; test accuracy, per-class confusion matrix and accuracy vs b
+   (Fig. 4.7) on the test split.
+5. Diagnoser likelihoods p(r | C, b) (Sec. 4.4.2): confusion matrices of *out-of-fold*
+   predictions on the training split (5 folds by group; each fold's model fitted on the other
+   folds' training windows, predicting the fold's b-windows and free windows), Laplace-smoothed;
+   the free row is the same at every b. The test split stays untouched for the report.
+   ``onset_lag_ms`` = median bias of the first non-free out-of-fold prediction per event.
+6. Export (``classifier.write_npz``, byte-reproducible) + JSON report + plot of accuracy vs b.
+
+Deterministic: ``--seed`` fixes the folds, ReliefF's sample and the models' initialisation;
+the same data set and arguments give a bit-identical model file. Module-level imports stay
+light (the CLI imports this module at start); scikit-learn is imported inside functions.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from safehrc.diagnosis import CLASSES, COLLISION, CONTACT, FREE
+from safehrc.errors import ConfigError
+
+FAMILIES = ("lda", "knn", "svm", "mlp")
+DEFAULT_OUT = "config/cdi_model.npz"
+DEFAULT_DATASET = "runs/cdi/dataset.npz"
+LIKELIHOOD_FOLDS = 5
+LAPLACE_ALPHA = 1.0
+
+FloatArray = NDArray[np.float64]
+
+
+# ---------------------------------------------------------------- model grids (Tab. 4.1)
+def model_grid(name: str) -> list[dict[str, Any]]:
+    """Model configurations: {"family": …, hyper-parameters} (Tab. 4.1 for ``full``)."""
+    if name == "full":
+        lda = [{"family": "lda", "solver": s} for s in ("svd", "lsqr", "eigen")]
+        knn = [
+            {"family": "knn", "k": k, "metric": m}
+            for k in range(2, 81)
+            for m in ("canberra", "chebyshev", "euclidean", "manhattan", "minkowski")
+        ]
+        svm = [
+            {"family": "svm", "C": round(10.0**e, 6), "kernel": kern}
+            for e in np.round(np.arange(-3.0, 3.0001, 0.2), 1)
+            for kern in ("linear", "rbf", "sigmoid")
+        ]
+        mlp = [
+            {"family": "mlp", "hidden": h, "activation": a}
+            for h in range(2, 101, 2)
+            for a in ("identity", "logistic", "tanh", "relu")
+        ]
+        return lda + knn + svm + mlp
+    if name == "medium":
+        return (
+            [{"family": "lda", "solver": s} for s in ("svd", "lsqr", "eigen")]
+            + [
+                {"family": "knn", "k": k, "metric": m}
+                for k in (5, 10, 20)
+                for m in ("canberra", "euclidean", "manhattan")
+            ]
+            + [{"family": "svm", "C": c, "kernel": "rbf"} for c in (1.0, 10.0, 100.0)]
+            + [
+                {"family": "mlp", "hidden": h, "activation": a}
+                for h in (16, 32, 48, 64)
+                for a in ("logistic", "tanh", "relu")
+            ]
+        )
+    if name == "reduced":
+        return [
+            {"family": "lda", "solver": "svd"},
+            {"family": "knn", "k": 5, "metric": "euclidean"},
+            {"family": "svm", "C": 10.0, "kernel": "rbf"},
+            {"family": "mlp", "hidden": 16, "activation": "relu"},
+            {"family": "mlp", "hidden": 48, "activation": "logistic"},
+        ]
+    raise ValueError(f"unknown grid {name!r}")
+
+
+def make_estimator(spec: dict[str, Any], seed: int) -> Any:
+    """A fresh scikit-learn Pipeline(StandardScaler, model) for one grid entry."""
+    from sklearn.discriminant_analysis import LinearDiscriminantAnalysis
+    from sklearn.neighbors import KNeighborsClassifier
+    from sklearn.neural_network import MLPClassifier
+    from sklearn.pipeline import Pipeline
+    from sklearn.preprocessing import StandardScaler
+    from sklearn.svm import SVC
+
+    family = spec["family"]
+    model: Any
+    if family == "lda":
+        model = LinearDiscriminantAnalysis(solver=spec["solver"])
+    elif family == "knn":
+        model = KNeighborsClassifier(n_neighbors=spec["k"], metric=spec["metric"])
+    elif family == "svm":
+        model = SVC(C=spec["C"], kernel=spec["kernel"], random_state=seed)
+    elif family == "mlp":
+        model = MLPClassifier(
+            hidden_layer_sizes=(spec["hidden"],),
+            activation=spec["activation"],
+            max_iter=400,
+            random_state=seed,
+        )
+    else:
+        raise ValueError(f"unknown family {family!r}")
+    return Pipeline([("scale", StandardScaler()), ("model", model)])
+
+
+def describe(spec: dict[str, Any]) -> str:
+    """'mlp(48, logistic)' — the hyper-parameters in Tab. 4.1's order."""
+    values = [str(v) for k, v in spec.items() if k != "family"]
+    return f"{spec['family']}({', '.join(values)})"
+
+
+# ---------------------------------------------------------------- data set
+@dataclass(frozen=True)
+class Dataset:
+    """A loaded data set file (CDI contract) with its features."""
+
+    path: str
+    sha256: str
+    windows: NDArray[np.float32]
+    label: NDArray[np.int8]
+    bias_ms: NDArray[np.int16]
+    group: NDArray[np.int32]
+    split: NDArray[np.int8]
+    meta: dict[str, Any]
+
+    @property
+    def window(self) -> int:
+        return int(self.windows.shape[1])
+
+    @property
+    def n_joints(self) -> int:
+        return int(self.windows.shape[2])
+
+    @property
+    def training_window(self) -> NDArray[np.bool_]:
+        """b = l event windows and free windows (SPEC §3)."""
+        return (self.label == FREE) | (self.bias_ms == self.window)
+
+    @property
+    def event(self) -> NDArray[np.bool_]:
+        return self.label != FREE
+
+
+def load_dataset(path: str | Path) -> Dataset:
+    """Read and check a data set .npz (ConfigError: file, key, expected, got)."""
+    name = str(path)
+    if not Path(path).is_file():
+        raise ConfigError(
+            name, "", "an existing CDI data set (.npz, safehrc train dataset)", "no such file"
+        )
+    raw = Path(path).read_bytes()
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            arrays = {k: np.asarray(data[k]) for k in data.files}
+    except (OSError, ValueError) as exc:
+        raise ConfigError(name, "", "a data set .npz without pickles", str(exc)) from None
+    for key in ("windows", "label", "bias_ms", "group", "split", "meta"):
+        if key not in arrays:
+            raise ConfigError(name, key, "this array (CDI contract, data set file)", "missing")
+    w = arrays["windows"]
+    if w.ndim != 3 or w.shape[0] == 0:
+        raise ConfigError(name, "windows", "an (N, L, n_joints) array", w.shape)
+    n = w.shape[0]
+    for key in ("label", "bias_ms", "group", "split"):
+        if arrays[key].shape != (n,):
+            raise ConfigError(name, key, f"one entry per window ({n})", arrays[key].shape)
+    try:
+        meta = json.loads(str(arrays["meta"]))
+    except json.JSONDecodeError as exc:
+        raise ConfigError(name, "meta", "a JSON string", str(exc)) from None
+    if not set(np.unique(arrays["label"]).tolist()) <= {COLLISION, CONTACT, FREE}:
+        raise ConfigError(name, "label", "class codes 0, 1, 2", np.unique(arrays["label"]))
+    if meta.get("window", w.shape[1]) != w.shape[1]:
+        raise ConfigError(
+            name, "meta.window", f"the windows' length {w.shape[1]}", meta.get("window")
+        )
+    ds = Dataset(
+        path=name,
+        sha256=hashlib.sha256(raw).hexdigest(),
+        windows=w,
+        label=arrays["label"].astype(np.int8),
+        bias_ms=arrays["bias_ms"].astype(np.int16),
+        group=arrays["group"].astype(np.int32),
+        split=arrays["split"].astype(np.int8),
+        meta=meta,
+    )
+    for split, what in ((0, "train"), (1, "test")):
+        present = set(np.unique(ds.label[ds.training_window & (ds.split == split)]).tolist())
+        if present != {COLLISION, CONTACT, FREE}:
+            raise ConfigError(
+                name, "label", f"all three classes in the {what} split", sorted(present)
+            )
+    return ds
+
+
+# ---------------------------------------------------------------- validation
+def cross_validate(
+    features: FloatArray,
+    label: NDArray[np.integer],
+    group: NDArray[np.integer],
+    grid: Sequence[dict[str, Any]],
+    folds: int,
+    seed: int,
+    jobs: int,
+    log: Any,
+) -> list[dict[str, Any]]:
+    """Mean/std k-fold CV accuracy of every grid entry (folds by group, stratified)."""
+    from sklearn.model_selection import StratifiedGroupKFold, cross_val_score
+
+    cv = StratifiedGroupKFold(n_splits=folds, shuffle=True, random_state=seed)
+    splits = list(cv.split(features, label, group))
+    results = []
+    for spec in grid:
+        t0 = time.perf_counter()
+        try:
+            scores = cross_val_score(
+                make_estimator(spec, seed),
+                features,
+                label,
+                cv=splits,
+                n_jobs=jobs,
+                error_score="raise",
+            )
+            mean, std = float(np.mean(scores)), float(np.std(scores))
+        except (ValueError, np.linalg.LinAlgError) as exc:  # e.g. a singular LDA covariance
+            log(f"  {describe(spec)}: failed ({exc})")
+            mean, std = float("nan"), float("nan")
+        results.append(
+            {"spec": spec, "score": mean, "std": std, "seconds": time.perf_counter() - t0}
+        )
+        log(
+            f"  {describe(spec):32s} {mean * 100:6.2f} % ± {std * 100:4.2f}"
+            f"  ({results[-1]['seconds']:.1f} s)"
+        )
+    return results
+
+
+def choose(
+    table: dict[str, list[dict[str, Any]]], sizes: dict[str, int], tolerance: float
+) -> tuple[str, dict[str, Any], float]:
+    """Best exportable (feature set, spec) by CV score; ties within ``tolerance`` go to fewer
+    features, then LDA before MLP, then fewer hidden units."""
+    from safehrc.diagnosis.classifier import EXPORTABLE
+
+    rows = [
+        (fs, r["spec"], r["score"])
+        for fs, results in table.items()
+        for r in results
+        if r["spec"]["family"] in EXPORTABLE and np.isfinite(r["score"])
+    ]
+    if not rows:
+        raise ConfigError(
+            "--grid", "", "at least one exportable model (mlp, lda) that fits", "none"
+        )
+    best = max(score for _, _, score in rows)
+    near = [row for row in rows if row[2] >= best - tolerance]
+    near.sort(
+        key=lambda r: (sizes[r[0]], EXPORTABLE.index(r[1]["family"]), r[1].get("hidden", 0), -r[2])
+    )
+    return near[0]
+
+
+def confusion(true: NDArray[np.integer], pred: NDArray[np.integer]) -> NDArray[np.int64]:
+    """counts[C, r] over the three classes."""
+    m = np.zeros((3, 3), dtype=np.int64)
+    np.add.at(m, (true.astype(np.intp), pred.astype(np.intp)), 1)
+    return m
+
+
+def accuracy_vs_bias(
+    pred: NDArray[np.integer], ds: Dataset, rows: NDArray[np.bool_], free_pred: NDArray[np.integer]
+) -> list[dict[str, Any]]:
+    """Fig. 4.7: per b, accuracy on the event windows at b, and with the free windows added."""
+    out = []
+    free_ok = int(np.sum(free_pred == FREE))
+    for b in sorted(set(ds.bias_ms[rows].tolist())):
+        at = ds.bias_ms[rows] == b
+        ok = pred[at] == ds.label[rows][at]
+        out.append(
+            {
+                "bias_ms": int(b),
+                "n_events": int(at.sum()),
+                "event_accuracy": float(ok.mean()),
+                "collision_accuracy": _class_accuracy(pred[at], ds.label[rows][at], COLLISION),
+                "contact_accuracy": _class_accuracy(pred[at], ds.label[rows][at], CONTACT),
+                "accuracy_with_free": float((ok.sum() + free_ok) / (at.sum() + free_pred.size)),
+            }
+        )
+    return out
+
+
+def _class_accuracy(pred: NDArray[np.integer], true: NDArray[np.integer], c: int) -> float:
+    mask = true == c
+    return float(np.mean(pred[mask] == c)) if mask.any() else float("nan")
+
+
+def diagnoser_likelihoods(
+    spec: dict[str, Any],
+    x_all: FloatArray,
+    ds: Dataset,
+    seed: int,
+    log: Any,
+) -> dict[str, Any]:
+    """Out-of-fold confusion matrices at each b on the training split (module doc, step 5)."""
+    from sklearn.model_selection import StratifiedGroupKFold
+
+    train = ds.split == 0
+    fit_rows = np.flatnonzero(train & ds.training_window)
+    cv = StratifiedGroupKFold(n_splits=LIKELIHOOD_FOLDS, shuffle=True, random_state=seed + 1)
+    oof = np.full(ds.label.shape, -1, dtype=np.int64)
+    for k, (fit_idx, held_idx) in enumerate(
+        cv.split(fit_rows, ds.label[fit_rows], ds.group[fit_rows])
+    ):
+        held_groups = np.unique(ds.group[fit_rows[held_idx]])
+        est = make_estimator(spec, seed)
+        est.fit(x_all[fit_rows[fit_idx]], ds.label[fit_rows[fit_idx]])
+        predict = train & np.isin(ds.group, held_groups)
+        oof[predict] = est.predict(x_all[predict])
+        log(f"  likelihood fold {k + 1}/{LIKELIHOOD_FOLDS}: {int(predict.sum())} windows")
+    return likelihood_tables(oof, ds, train)
+
+
+def likelihood_tables(
+    pred: NDArray[np.integer], ds: Dataset, rows: NDArray[np.bool_]
+) -> dict[str, Any]:
+    """Confusion counts / likelihoods per b from predictions ``pred`` on ``rows``; onset lag."""
+    from safehrc.diagnosis.diagnoser import likelihood_from_counts
+
+    done = rows & (pred >= 0)
+    events = done & ds.event
+    free = done & (ds.label == FREE)
+    free_counts = np.bincount(pred[free], minlength=3)
+    biases = sorted(set(ds.bias_ms[events].tolist()))
+    counts = []
+    for b in biases:
+        at = events & (ds.bias_ms == b)
+        m = confusion(ds.label[at], pred[at])
+        m[FREE] = free_counts
+        counts.append(m)
+    lik = likelihood_from_counts(np.array(counts), LAPLACE_ALPHA)
+    first: list[int] = []
+    for g in np.unique(ds.group[events]):
+        at = events & (ds.group == g)
+        hits = ds.bias_ms[at][pred[at] != FREE]
+        if hits.size:
+            first.append(int(hits.min()))
+    lag = float(np.median(first)) if first else 0.0
+    n_events = int(np.unique(ds.group[events]).size)
+    return {
+        "bias_ms": [float(b) for b in biases],
+        "likelihood": lik.tolist(),
+        "counts": np.array(counts).tolist(),
+        "onset_lag_ms": lag,
+        "events": n_events,
+        "events_ever_detected": len(first),
+    }
+
+
+# ---------------------------------------------------------------- CLI
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``safehrc train fit``."""
+    parser.add_argument(
+        "--dataset", default=DEFAULT_DATASET, help="data set .npz (safehrc train dataset)"
+    )
+    parser.add_argument("--out", default=DEFAULT_OUT, help="model file to write")
+    parser.add_argument(
+        "--report", default=None, help="JSON report (CV table, test, accuracy vs b)"
+    )
+    parser.add_argument(
+        "--plot", default=None, help="accuracy-vs-b plot (PNG); default beside --report"
+    )
+    parser.add_argument("--grid", choices=("reduced", "medium", "full"), default="reduced")
+    parser.add_argument("--folds", type=int, default=10, help="k of the k-fold CV (Tab. 4.2: 10)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--feature-set",
+        choices=("auto", "plus", "star", "minus"),
+        default="auto",
+        help="auto: the best CV; else force X⁺ / X* / X⁻",
+    )
+    parser.add_argument("--tie-tolerance", type=float, default=0.002, help="CV accuracy tie band")
+    parser.add_argument("--relief-samples", type=int, default=1000)
+    parser.add_argument("--relief-neighbors", type=int, default=10)
+    parser.add_argument("--rho-max", type=float, default=0.9, help="|Spearman ρ| redundancy limit")
+    parser.add_argument("--jobs", type=int, default=1, help="CV processes (results do not change)")
+
+
+def _trained_by(args: argparse.Namespace) -> str:
+    """The command line that determines the model (not --out/--report/--plot/--jobs)."""
+    parts = ["safehrc train fit", f"--dataset {args.dataset}", f"--grid {args.grid}"]
+    parts += [f"--folds {args.folds}", f"--seed {args.seed}", f"--feature-set {args.feature_set}"]
+    parts += [f"--tie-tolerance {args.tie_tolerance:g}", f"--relief-samples {args.relief_samples}"]
+    parts += [f"--relief-neighbors {args.relief_neighbors}", f"--rho-max {args.rho_max:g}"]
+    return " ".join(parts)
+
+
+def _check_args(args: argparse.Namespace) -> None:
+    if args.folds < 2:
+        raise ConfigError("--folds", "", "at least 2", args.folds)
+    if args.jobs < 1:
+        raise ConfigError("--jobs", "", "at least 1", args.jobs)
+    if not 0 < args.rho_max <= 1:
+        raise ConfigError("--rho-max", "", "a value in (0, 1]", args.rho_max)
+    if args.relief_samples < 10 or args.relief_neighbors < 1:
+        raise ConfigError(
+            "--relief-samples", "", "≥ 10 samples and ≥ 1 neighbour", args.relief_samples
+        )
+
+
+def main(args: argparse.Namespace) -> int:
+    """Run the whole pipeline (module doc); returns the exit code."""
+    _check_args(args)
+    t_start = time.perf_counter()
+    log = lambda m: print(m, file=sys.stderr, flush=True)  # noqa: E731
+    report = fit(args, log)
+    report["seconds"] = round(time.perf_counter() - t_start, 1)
+    print_summary(report)
+    if args.report:
+        Path(args.report).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.report).write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")
+        plot = args.plot or str(Path(args.report).with_suffix("")) + "-accuracy-vs-bias.png"
+        _plot_accuracy(report, plot)
+    elif args.plot:
+        _plot_accuracy(report, args.plot)
+    return 0
+
+
+def fit(args: argparse.Namespace, log: Any) -> dict[str, Any]:
+    """Selection, validation, test, likelihoods, export; returns the report (JSON-able)."""
+    import warnings
+
+    from sklearn.exceptions import ConvergenceWarning
+
+    with warnings.catch_warnings():
+        # MLPs at max_iter: the CV score judges them; the warning is noise in a grid of hundreds
+        warnings.simplefilter("ignore", ConvergenceWarning)
+        return _fit(args, log)
+
+
+def _fit(args: argparse.Namespace, log: Any) -> dict[str, Any]:
+    from safehrc.diagnosis import selection
+    from safehrc.diagnosis.classifier import export_arrays, write_npz
+    from safehrc.diagnosis.features import batch_features, feature_names
+
+    ds = load_dataset(args.dataset)
+    period_s = float(ds.meta.get("period_s", 0.001))
+    log(f"data set {ds.path}: {ds.label.size} windows, l = {ds.window}, {ds.n_joints} joints")
+    t0 = time.perf_counter()
+    x_all = batch_features(ds.windows, 1.0 / period_s)
+    names = feature_names(ds.n_joints)
+    log(f"features: {x_all.shape[1]} per window ({time.perf_counter() - t0:.1f} s)")
+    if not np.all(np.isfinite(x_all)):
+        raise ConfigError(ds.path, "windows", "finite τ̂_d samples", "NaN/inf in some window")
+
+    train = (ds.split == 0) & ds.training_window
+    test = (ds.split == 1) & ds.training_window
+    x_train, y_train, g_train = x_all[train], ds.label[train], ds.group[train]
+    counts = {c: int(np.sum(y_train == i)) for i, c in enumerate(CLASSES)}
+    log(f"training windows: {counts}; test windows: {int(test.sum())}")
+
+    t0 = time.perf_counter()
+    sel = selection.select_features(
+        x_train,
+        y_train,
+        names,
+        ds.n_joints,
+        seed=args.seed,
+        rho_max=args.rho_max,
+        relief_samples=args.relief_samples,
+        relief_neighbors=args.relief_neighbors,
+    )
+    log(
+        f"selection ({time.perf_counter() - t0:.1f} s): X* = {len(sel.star)} features "
+        f"{sel.star_kinds} on joints {[k + 1 for k in sel.star_joints]}; X⁻ = {len(sel.minus)}"
+    )
+    sets = {"plus": list(names), "star": sel.star, "minus": sel.minus}
+    columns = {fs: [names.index(n) for n in cols] for fs, cols in sets.items()}
+
+    grid = model_grid(args.grid)
+    table: dict[str, list[dict[str, Any]]] = {}
+    for fs in ("plus", "star", "minus"):
+        if args.feature_set not in ("auto", fs):
+            continue
+        log(f"CV {args.folds}-fold, {fs} ({len(sets[fs])} features), {len(grid)} models:")
+        table[fs] = cross_validate(
+            x_train[:, columns[fs]], y_train, g_train, grid, args.folds, args.seed, args.jobs, log
+        )
+    fs, spec, cv_score = choose(table, {k: len(v) for k, v in sets.items()}, args.tie_tolerance)
+    log(f"chosen: {describe(spec)} on {fs} (CV {cv_score * 100:.2f} %)")
+
+    cols = columns[fs]
+    est = make_estimator(spec, args.seed)
+    est.fit(x_train[:, cols], y_train)
+    test_pred = est.predict(x_all[test][:, cols])
+    test_conf = confusion(ds.label[test], test_pred)
+    b_rows = (ds.split == 1) & ds.event
+    b_pred = est.predict(x_all[b_rows][:, cols])
+    free_test = test & (ds.label == FREE)
+    curve = accuracy_vs_bias(b_pred, ds, b_rows, test_pred[ds.label[test] == FREE])
+
+    log("diagnoser likelihoods (out-of-fold on the training split):")
+    lik = diagnoser_likelihoods(spec, x_all[:, cols], ds, args.seed, log)
+    prior = np.array([counts[c] for c in CLASSES], dtype=np.float64)
+    prior /= prior.sum()
+    test_pred_all = np.full(ds.label.shape, -1, dtype=np.int64)
+    test_pred_all[b_rows] = b_pred
+    test_pred_all[free_test] = test_pred[ds.label[test] == FREE]
+    test_lik = likelihood_tables(test_pred_all, ds, ds.split == 1)
+
+    from safehrc.diagnosis.diagnoser import rule_confidences
+
+    b50 = _nearest(lik["bias_ms"], 50.0)
+    confidences = rule_confidences(lik["likelihood"][b50], prior.tolist())
+
+    arrays, model_entry = export_arrays(est.named_steps["scale"], est.named_steps["model"])
+    model_entry["spec"] = spec
+    meta = {
+        "version": 1,
+        "classes": list(CLASSES),
+        "window": ds.window,
+        "period_s": period_s,
+        "joints": list(ds.meta.get("joints", [f"joint{k + 1}" for k in range(ds.n_joints)])),
+        "features": [names[c] for c in cols],
+        "feature_set": fs,
+        "model": model_entry,
+        "diagnoser": {
+            "s": 5,
+            "bias_ms": lik["bias_ms"],
+            "likelihood": lik["likelihood"],
+            "prior": prior.tolist(),
+            "onset_lag_ms": lik["onset_lag_ms"],
+            "counts": lik["counts"],
+            "measured_on": f"out-of-fold predictions ({LIKELIHOOD_FOLDS} folds by group) on the "
+            "training split's b-windows and free windows; Laplace α = 1",
+        },
+        "cv_accuracy": cv_score,
+        "test_accuracy": float(np.trace(test_conf) / test_conf.sum()),
+        "dataset_sha256": ds.sha256,
+        "dataset_meta": {
+            k: ds.meta.get(k) for k in ("config", "config_sha256", "seed", "created_by")
+        },
+        "seed": args.seed,
+        "trained_by": _trained_by(args),
+    }
+    write_npz(args.out, arrays, meta)
+    log(f"wrote {args.out} ({Path(args.out).stat().st_size} bytes)")
+
+    row_norm = test_conf / np.maximum(test_conf.sum(axis=1, keepdims=True), 1)
+    return {
+        "dataset": ds.path,
+        "dataset_sha256": ds.sha256,
+        "windows": int(ds.label.size),
+        "training_windows": counts,
+        "test_windows": {c: int(np.sum(ds.label[test] == i)) for i, c in enumerate(CLASSES)},
+        "selection": sel.report(),
+        "feature_sets": {k: len(v) for k, v in sets.items()},
+        "cv": {k: [{**r, "model": describe(r["spec"])} for r in v] for k, v in table.items()},
+        "table_4_2": tab_4_2(table),
+        "chosen": {"model": describe(spec), "feature_set": fs, "cv_accuracy": cv_score},
+        "test": {
+            "accuracy": float(np.trace(test_conf) / test_conf.sum()),
+            "confusion_counts": test_conf.tolist(),
+            "confusion_row_normalised": row_norm.tolist(),
+            "per_class_accuracy": {c: float(row_norm[i, i]) for i, c in enumerate(CLASSES)},
+        },
+        "accuracy_vs_bias": curve,
+        "diagnoser": {
+            "onset_lag_ms": lik["onset_lag_ms"],
+            "events_ever_detected_oof": [lik["events_ever_detected"], lik["events"]],
+            "algorithm1_confidence_at_50ms": confidences,
+            "likelihood_at_50ms": lik["likelihood"][b50],
+            "test_split_likelihood_at_50ms": test_lik["likelihood"][
+                _nearest(test_lik["bias_ms"], 50.0)
+            ],
+            "test_split_onset_lag_ms": test_lik["onset_lag_ms"],
+        },
+        "model_file": {"path": args.out, "bytes": Path(args.out).stat().st_size},
+        "trained_by": _trained_by(args),
+    }
+
+
+def _nearest(grid: Sequence[float], value: float) -> int:
+    return int(np.argmin(np.abs(np.asarray(grid) - value)))
+
+
+def tab_4_2(table: dict[str, list[dict[str, Any]]]) -> list[dict[str, Any]]:
+    """Best CV accuracy per family and feature set, with its hyper-parameters (Tab. 4.2)."""
+    rows = []
+    for family in FAMILIES:
+        row: dict[str, Any] = {"family": family}
+        for fs, results in table.items():
+            mine = [r for r in results if r["spec"]["family"] == family and np.isfinite(r["score"])]
+            if mine:
+                best = max(mine, key=lambda r: r["score"])
+                row[fs] = {"score": best["score"], "model": describe(best["spec"])}
+        rows.append(row)
+    return rows
+
+
+def print_summary(report: dict[str, Any]) -> None:
+    """Tab. 4.2-like table, the chosen model, test figures, accuracy vs b (stdout)."""
+    sets = [fs for fs in ("plus", "star", "minus") if fs in report["cv"]]
+    header = {"plus": "X⁺", "star": "X*", "minus": "X⁻"}
+    sizes = report["feature_sets"]
+    titles = [f"{header[fs]} ({sizes[fs]})" for fs in sets]
+    print(f"{'family':8s}" + "".join(f"{t:>34s}" for t in titles))
+    for row in report["table_4_2"]:
+        cells = []
+        for fs in sets:
+            cell = row.get(fs)
+            cells.append(f"{cell['model']} {cell['score'] * 100:6.2f} %" if cell else "—")
+        print(f"{row['family']:8s}" + "".join(f"{c:>34s}" for c in cells))
+    ch = report["chosen"]
+    t = report["test"]
+    print(
+        f"chosen: {ch['model']} on {header[ch['feature_set']]}, "
+        f"CV {ch['cv_accuracy'] * 100:.2f} %, "
+        f"test {t['accuracy'] * 100:.2f} %"
+    )
+    print(
+        "per class: "
+        + ", ".join(f"{c} {v * 100:.1f} %" for c, v in t["per_class_accuracy"].items())
+    )
+    print("confusion (rows true, cols predicted; collision, contact, free):")
+    for row in t["confusion_counts"]:
+        print("  " + " ".join(f"{v:7d}" for v in row))
+    print(
+        "accuracy vs b [ms]: "
+        + ", ".join(
+            f"{r['bias_ms']}:{r['event_accuracy'] * 100:.0f}" for r in report["accuracy_vs_bias"]
+        )
+    )
+    d = report["diagnoser"]
+    print(
+        f"diagnoser: onset lag {d['onset_lag_ms']:.0f} ms; Algorithm 1 confidences at 50 ms "
+        + ", ".join(f"{k} {v:.3f}" for k, v in d["algorithm1_confidence_at_50ms"].items())
+    )
+    if "seconds" in report:
+        print(f"took {report['seconds']:.1f} s")
+
+
+def _plot_accuracy(report: dict[str, Any], path: str) -> None:
+    """Fig. 4.7: accuracy vs b (skipped without matplotlib)."""
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return
+    curve = report["accuracy_vs_bias"]
+    b = [r["bias_ms"] for r in curve]
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    ax.plot(b, [r["event_accuracy"] * 100 for r in curve], "o-", label="event windows")
+    ax.plot(b, [r["collision_accuracy"] * 100 for r in curve], ".--", label="collision")
+    ax.plot(b, [r["contact_accuracy"] * 100 for r in curve], ".--", label="contact")
+    ax.plot(
+        b, [r["accuracy_with_free"] * 100 for r in curve], "s-", ms=3, label="with free windows"
+    )
+    ax.set_xlabel("bias b [ms]")
+    ax.set_ylabel("test accuracy [%]")
+    ax.set_title(f"{report['chosen']['model']} on {report['chosen']['feature_set']}")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)

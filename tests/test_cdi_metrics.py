@@ -1,0 +1,56 @@
+"""CDI event metrics (metrics.cdi_metrics) and the threshold baseline of ``safehrc bench cdi``."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from safehrc.bench_cdi import aggregate, threshold_decisions
+from safehrc.metrics import cdi_metrics
+
+T = 0.001
+COLLISION, CONTACT, FREE = 0, 1, 2
+
+
+def _timeline(seconds: float) -> tuple[np.ndarray, np.ndarray]:
+    t = np.arange(round(seconds / T)) * T
+    return t, np.full(t.shape, FREE, dtype=np.int8)
+
+
+def test_events_are_judged_by_their_first_non_free_decision_before_the_end() -> None:
+    t, d = _timeline(10.0)
+    events = [
+        {"kind": "collision", "onset_s": 1.0, "end_s": 1.1},  # right at 14 ms
+        {"kind": "contact", "onset_s": 3.0, "end_s": 3.8},  # first says collision: wrong
+        {"kind": "contact", "onset_s": 5.0, "end_s": 5.5},  # decided after its end: missed
+        {"kind": "collision", "onset_s": 7.0, "end_s": 7.1},  # never decided
+    ]
+    d[(t >= 1.014) & (t < 1.2)] = COLLISION
+    d[(t >= 3.02) & (t < 3.05)] = COLLISION
+    d[(t >= 3.05) & (t < 3.9)] = CONTACT
+    d[(t >= 5.55) & (t < 5.7)] = CONTACT  # inside the after-window: late, not a false alarm
+    d[(t >= 9.0) & (t < 9.1)] = CONTACT  # a false alarm
+    d[(t >= 9.5) & (t < 9.6)] = COLLISION  # another
+    m = cdi_metrics(t, d, events, T)
+    assert [e["decision"] for e in m["events"]] == ["collision", "collision", "free", "free"]
+    assert m["events"][0]["delay_ms"] == 14.0
+    assert m["event_accuracy"] == 0.25
+    assert m["by_class"] == {
+        "collision": {"events": 2, "correct": 1},
+        "contact": {"events": 2, "correct": 0},
+    }
+    assert m["false_alarms"] == 2
+    busy = 0.1 + 0.8 + 0.5 + 0.1 + 4 * 0.3
+    assert abs(m["free_minutes"] - (10.0 - busy) / 60) < 1e-3
+    pooled = aggregate([m, m], T)
+    assert pooled["events"] == 8 and pooled["correct"] == 2 and pooled["false_alarms"] == 4
+    assert pooled["by_class"]["contact"]["as_collision"] == 2
+
+
+def test_threshold_baseline_needs_the_dwell_for_contact_and_not_for_collision() -> None:
+    r = np.zeros((100, 2))
+    r[10:40, 1] = 2.0  # contact level for 30 cycles
+    r[60:62, 0] = -9.0  # a collision spike
+    d = threshold_decisions(r, np.array([1.0, 1.0]), np.array([5.0, 5.0]), dwell_cycles=20)
+    assert (d[:29] == FREE).all() and (d[29:40] == CONTACT).all() and (d[40:60] == FREE).all()
+    assert (d[60:62] == COLLISION).all() and (d[62:] == FREE).all()
+    assert (threshold_decisions(r, np.ones(2), 5 * np.ones(2), 0)[10:40] == CONTACT).all()

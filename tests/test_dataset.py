@@ -1,0 +1,159 @@
+"""``safehrc train dataset`` (service/train_dataset.py): windows cut where the contract says,
+classes 1:1:2, groups never split, and the same arguments give the same arrays."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from safehrc.config import PROJECT_ROOT, load_config
+from safehrc.diagnosis import CLASSES, COLLISION, CONTACT, FREE
+from safehrc.train_dataset import (
+    BIASES_MS,
+    WINDOW,
+    add_arguments,
+    build_dataset,
+    cut_windows,
+    eval_scenarios,
+    main,
+    plan_runs,
+    split_groups,
+)
+
+CONFIG = PROJECT_ROOT / "config" / "planar3.yaml"
+PERIOD = 1e-3
+
+
+def synthetic_run(rows: int = 20_000) -> tuple[np.ndarray, np.ndarray, list[dict[str, object]]]:
+    """t, a τ̂_d whose value is its own row index (so a window shows where it was cut), events."""
+    t = np.arange(rows) * PERIOD
+    tau = np.repeat(np.arange(rows, dtype=float)[:, None], 3, axis=1)
+    events: list[dict[str, object]] = [
+        {"kind": "collision", "onset_s": 2.0004, "end_s": 2.12, "peak_abs_nm": [5.0, 1, 0]},
+        {"kind": "contact", "onset_s": 5.0, "end_s": 5.9, "peak_abs_nm": [0.0, 3.0, 0]},
+        {"kind": "collision", "onset_s": 9.0, "end_s": 9.1, "peak_abs_nm": [0.2, 0.3, 0]},  # weak
+        {"kind": "contact", "onset_s": 12.0, "end_s": 13.0, "peak_abs_nm": [4.0, 0, 0]},
+        {"kind": "collision", "onset_s": 19.9, "end_s": 19.99, "peak_abs_nm": [9.0, 0, 0]},
+    ]
+    return t, tau, events
+
+
+def test_windows_sit_where_the_contract_says() -> None:
+    t, tau, events = synthetic_run()
+    mode = np.ones(len(t), dtype=np.int8)
+    mode[15_000:15_010] = 3  # a STOPPED spell: no window may cover it
+    part = cut_windows(t, tau, mode, events, PERIOD, np.random.default_rng(0))
+    w, label, bias, group = part["windows"], part["label"], part["bias_ms"], part["group"]
+    assert w.dtype == np.float32 and w.shape == (len(label), WINDOW, 3)
+    # event windows: end row = last row at or before the onset + b, oldest sample first
+    onset_rows = {0: 2000, 1: 5000, 3: 12_000, 4: 19_900}
+    for i in range(len(label)):
+        if bias[i] < 0:
+            continue
+        end = onset_rows[int(group[i])] + int(bias[i])
+        np.testing.assert_array_equal(w[i, :, 0], np.arange(end - WINDOW + 1, end + 1))
+    assert set(np.unique(group[bias >= 0])) == {0, 1, 3, 4}  # the weak one left out
+    assert part["counts"]["weak_events"] == 1
+    for g in (0, 1, 3):
+        assert sorted(bias[group == g]) == list(BIASES_MS)
+    assert sorted(bias[group == 4]) == list(range(10, 100, 10))  # the run ends at 19.999 s
+    assert part["counts"]["dropped"] == len(BIASES_MS) - 9
+    assert label[group == 0].tolist() == [COLLISION] * len(BIASES_MS)
+    assert label[group == 1].tolist() == [CONTACT] * len(BIASES_MS)
+    # free windows: twice the b = L event windows, none touching an event + 50 ms or STOPPED
+    free = bias < 0
+    assert np.all(label[free] == FREE)
+    assert np.count_nonzero(free) == 2 * np.count_nonzero(bias == WINDOW)
+    for i in np.flatnonzero(free):
+        rows = w[i, :, 0].astype(int)
+        assert rows[0] >= 1000  # not in the warm-up
+        for e in events:
+            lo, hi = int(float(e["onset_s"]) * 1e3), int(float(e["end_s"]) * 1e3) + 50  # type: ignore[arg-type]
+            assert rows[-1] <= lo or rows[0] > hi
+        assert not np.any((rows >= 15_000) & (rows < 15_010))
+
+
+def test_split_keeps_groups_together_3_to_1() -> None:
+    rng = np.random.default_rng(5)
+    group = np.repeat(np.arange(400), 7)
+    label = (group % 3).astype(np.int8)
+    split = split_groups(label, group, seed=11)
+    for g in range(400):
+        assert len(set(split[group == g])) == 1
+    for code in range(3):
+        groups = np.unique(group[label == code])
+        test = [g for g in groups if split[group == g][0] == 1]
+        assert len(test) == round(0.25 * len(groups))
+    np.testing.assert_array_equal(split, split_groups(label, group, seed=11))
+    assert not np.array_equal(split, split_groups(label, group, seed=12))
+    assert rng is not None
+
+
+def test_plans_cover_the_families_and_differ_from_evaluation() -> None:
+    config = load_config(CONFIG)
+    plans = plan_runs(config, 0, 8, 60.0, 30.0, 0.5, 0)
+    assert [p.family for p in plans] == ["slow", "medium", "fast", "hold"] * 2
+    fast = [p for p in plans if p.family == "fast"]
+    for p in fast:  # near the torque limits, but inside them
+        assert 0.4 < max(p.trajectory["torque_peak_ratio"]) < 0.85
+    for p in plans:
+        reach = abs(sum(p.trajectory["offset"])) + sum(abs(a) for a in p.trajectory["amplitude"])
+        assert reach <= 2.6 + 1e-6
+    signs = {np.sign(a) for p in plans for a in p.trajectory["amplitude"] if a}
+    assert signs == {-1.0, 1.0}  # both directions
+    held_out = eval_scenarios(config, 0, 4.0, run_s=60.0)
+    assert len(held_out) == 4
+    train_seeds = {p.generator["seed"] for p in plans}
+    (spec,) = held_out[0].disturbances
+    assert spec.seed not in train_seeds  # type: ignore[union-attr]
+
+
+def test_tiny_build_is_deterministic_and_balanced(tmp_path: Path) -> None:
+    config = load_config(CONFIG)
+    kwargs = {"seed": 3, "runs": 1, "run_s": 12.0, "rate_per_min": 40.0}
+    a = build_dataset(config, **kwargs)  # type: ignore[arg-type]
+    parser = argparse.ArgumentParser()
+    add_arguments(parser)
+    out = tmp_path / "d.npz"
+    args = parser.parse_args(
+        [
+            "--seed",
+            "3",
+            "--runs",
+            "1",
+            "--run-s",
+            "12",
+            "--rate",
+            "40",
+            "--out",
+            str(out),
+            "--quiet",
+        ]
+    )
+    assert main(config, args) == 0
+    b = np.load(out, allow_pickle=False)
+    for key in ("windows", "label", "bias_ms", "group", "split"):
+        np.testing.assert_array_equal(a[key], b[key])
+    assert a["windows"].dtype == np.float32 and a["windows"].shape[1:] == (WINDOW, 3)
+    assert a["label"].dtype == np.int8 and a["bias_ms"].dtype == np.int16
+    assert a["group"].dtype == np.int32 and a["split"].dtype == np.int8
+    meta = json.loads(str(b["meta"]))
+    assert meta["version"] == 1 and meta["classes"] == list(CLASSES) and meta["window"] == WINDOW
+    assert meta["config_sha256"] and meta["seed"] == 3 and len(meta["runs"]) == 1
+    assert meta["runs"][0]["trajectory"]["family"] == "slow"
+    full = a["bias_ms"] == WINDOW
+    n_col = np.count_nonzero(full & (a["label"] == COLLISION))
+    n_con = np.count_nonzero(full & (a["label"] == CONTACT))
+    n_free = np.count_nonzero(a["label"] == FREE)
+    assert n_col >= 1 and n_con >= 1 and n_free == 2 * (n_col + n_con)
+    # the windows are the daemon's τ̂_d: a b = L collision window holds the event
+    events = {i: e for i, e in enumerate(meta["runs"][0]["events"])}
+    for i in np.flatnonzero(full & (a["label"] == COLLISION)):
+        event = events[int(a["group"][i])]
+        assert np.max(np.abs(a["windows"][i])) > 0.3 * max(event["peak_abs_nm"])
+    with pytest.raises(Exception, match="--runs"):
+        main(config, parser.parse_args(["--runs", "0", "--out", str(out)]))

@@ -1,0 +1,114 @@
+"""``safehrc train fit`` (SPEC §3, Sec. 4.3–4.4): selection on training data, CV table,
+test figures, diagnoser likelihoods, and a bit-identical model for the same data and seed."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from safehrc.cli import main as cli_main
+from safehrc.diagnosis import COLLISION, CONTACT, FREE
+from safehrc.diagnosis.classifier import read_npz
+from safehrc.diagnosis.selection import relieff, select_features, spearman
+from safehrc.diagnosis.synthetic import write_synthetic_dataset
+from safehrc.diagnosis.training import model_grid
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return write_synthetic_dataset(tmp_path_factory.mktemp("ds") / "d.npz", n_events=48, seed=11)
+
+
+def _fit(dataset: Path, out: Path, *extra: str) -> int:
+    return cli_main(
+        ["train", "fit", "--dataset", str(dataset), "--out", str(out), "--folds", "3", *extra]
+    )
+
+
+def test_same_data_and_seed_give_the_same_model_file(dataset: Path, tmp_path: Path) -> None:
+    report = tmp_path / "r.json"
+    assert _fit(dataset, tmp_path / "a.npz", "--report", str(report)) == 0
+    assert _fit(dataset, tmp_path / "b.npz", "--jobs", "2") == 0
+    assert (tmp_path / "a.npz").read_bytes() == (tmp_path / "b.npz").read_bytes()
+    assert _fit(dataset, tmp_path / "c.npz", "--seed", "1") == 0
+    assert (tmp_path / "a.npz").read_bytes() != (tmp_path / "c.npz").read_bytes()
+
+    r = json.loads(report.read_text())
+    assert set(r["cv"]) == {"plus", "star", "minus"}
+    assert [row["family"] for row in r["table_4_2"]] == ["lda", "knn", "svm", "mlp"]
+    assert r["chosen"]["model"].split("(")[0] in ("mlp", "lda")
+    counts = np.array(r["test"]["confusion_counts"])
+    assert counts.sum() == sum(r["test_windows"].values())
+    assert r["test"]["accuracy"] == pytest.approx(np.trace(counts) / counts.sum())
+    assert len(r["accuracy_vs_bias"]) == 30 and r["accuracy_vs_bias"][-1]["bias_ms"] == 300
+    assert (tmp_path / "r-accuracy-vs-bias.png").is_file()
+
+    _, meta = read_npz(tmp_path / "a.npz")
+    assert meta["classes"] == ["collision", "contact", "free"] and meta["window"] == 300
+    d = meta["diagnoser"]
+    lik = np.array(d["likelihood"])
+    assert lik.shape == (30, 3, 3)
+    np.testing.assert_allclose(lik.sum(axis=2), 1.0)
+    assert np.all(lik > 0)
+    # the free row comes from free windows and is the same at every b
+    np.testing.assert_allclose(lik[:, FREE], np.broadcast_to(lik[0, FREE], (30, 3)))
+    # late windows are better identified than early ones (Fig. 4.7's trend)
+    assert lik[-1, COLLISION, COLLISION] >= lik[0, COLLISION, COLLISION]
+    assert lik[-1, CONTACT, CONTACT] > lik[0, CONTACT, CONTACT]
+    assert meta["trained_by"].startswith("safehrc train fit --dataset")
+    assert (tmp_path / "a.npz").stat().st_size < 1_000_000
+
+
+def test_bad_dataset_is_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert _fit(tmp_path / "nope.npz", tmp_path / "m.npz") == 2
+    np.savez(tmp_path / "bad.npz", windows=np.zeros((4, 300, 3)))
+    assert _fit(tmp_path / "bad.npz", tmp_path / "m.npz") == 2
+    err = capsys.readouterr().err
+    assert "label" in err and "Traceback" not in err
+
+
+def test_relieff_finds_the_informative_feature() -> None:
+    rng = np.random.default_rng(0)
+    y = rng.integers(0, 3, 400)
+    x = rng.standard_normal((400, 4))
+    x[:, 2] += 3.0 * y  # only column 2 carries the class
+    w = relieff(x, y, n_neighbors=5, n_samples=200, seed=0)
+    assert int(np.argmax(w)) == 2 and w[2] > 0.05 and np.all(np.delete(w, 2) < 0.02)
+    np.testing.assert_array_equal(w, relieff(x, y, n_neighbors=5, n_samples=200, seed=0))
+
+
+def test_spearman_and_selection_drop_a_redundant_twin() -> None:
+    rng = np.random.default_rng(1)
+    a = rng.standard_normal(500)
+    rho = spearman(np.column_stack([a, np.exp(a), -a, rng.standard_normal(500)]))
+    assert rho[0, 1] == pytest.approx(1.0) and rho[0, 2] == pytest.approx(-1.0)
+    assert abs(rho[0, 3]) < 0.15
+    # features of one joint: 'var' and 'e_rms' informative and monotone twins
+    from safehrc.diagnosis.features import FEATURE_NAMES, feature_names
+
+    y = rng.integers(0, 3, 500)
+    x = rng.standard_normal((500, 18))
+    x[:, FEATURE_NAMES.index("var")] += 2.0 * y
+    x[:, FEATURE_NAMES.index("e_rms")] = np.sqrt(np.abs(x[:, FEATURE_NAMES.index("var")])) * 3
+    sel = select_features(x, y, feature_names(1), 1, seed=0, relief_samples=200)
+    kept = set(sel.star_kinds)
+    assert ("var" in kept) != ("e_rms" in kept)
+    assert sel.minus == sel.star  # one joint: X⁻ = X*
+
+
+def test_grids() -> None:
+    full = model_grid("full")
+    fams = [s["family"] for s in full]
+    # Tab. 4.1: 3 LDA solvers, 79 k × 5 metrics, 31 C × 3 kernels, 50 sizes × 4 activations
+    assert (fams.count("lda"), fams.count("knn"), fams.count("svm"), fams.count("mlp")) == (
+        3,
+        395,
+        93,
+        200,
+    )
+    assert len(model_grid("reduced")) < 10
+    with pytest.raises(ValueError):
+        model_grid("huge")

@@ -1,0 +1,151 @@
+"""Fault injection (issue 6): every fault ⇒ FAULT within its budget + 1 cycle, zero torque from
+then on, the event with its flight record — lockstep against the simulated plant."""
+
+from __future__ import annotations
+
+import dataclasses
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from safehrc.config import PROJECT_ROOT, LinearConstraint, load_config
+from safehrc.sim_plant.scenario import FaultSpec, load_scenario
+from safehrc.simulate import SimResult, run_simulation
+
+CONFIG = load_config(PROJECT_ROOT / "config/planar3.yaml")
+T = CONFIG.period_s
+BASE = dataclasses.replace(
+    load_scenario(PROJECT_ROOT / "config/scenarios/skeleton-faults.yaml", 3, [1, 2, 3]),
+    duration_s=1.6,
+    faults=(),
+)
+
+
+def _run(*faults: FaultSpec, config=CONFIG, **kwargs) -> SimResult:
+    return run_simulation(
+        config, dataclasses.replace(BASE, faults=faults), None, plots=False, **kwargs
+    )
+
+
+def _only_fault(result: SimResult, kind: str) -> dict:
+    faults = result.metrics["faults"]
+    assert [f["fault"] for f in faults] == [kind], faults
+    return faults[0]
+
+
+def _assert_safe_after(result: SimResult, t_fault: float) -> None:
+    """No torque commanded after the fault, none applied from the next period on, and the
+    fault event carries its flight record."""
+    tel, truth = result.telemetry, result.truth
+    assert np.all(tel["tau_c"][tel["t"] > t_fault] == 0.0)
+    assert np.all(truth["tau_applied"][truth["t"] > t_fault + 2 * T] == 0.0)
+    (event,) = [e for e in result.events if e["kind"] == "fault"]
+    record = event["flight_record"]
+    # the last 200 cycles up to the fault (fewer when it came earlier)
+    assert len(record["t"]) == min(200, round(t_fault / T) + 1)
+    assert abs(record["t"][-1] - t_fault) < 1e-9
+    assert result.metrics["reaction"]["mode_changes"][-1]["to"] == "FAULT"
+
+
+def test_heartbeat_loss_faults_after_its_budget():
+    result = _run(FaultSpec(kind="heartbeat_stop", node=2, at_s=0.9))
+    fault = _only_fault(result, "heartbeat_lost")
+    assert fault["joint"] == 1
+    # the last heartbeat came at most one period (100 ms) before 0.9 s; budget 3 × 100 ms
+    assert 0.9 + 0.2 < fault["t_s"] <= 0.9 + 0.3 + 2 * T
+    _assert_safe_after(result, fault["t_s"])
+
+
+def test_a_drive_resetting_its_communication_faults_at_its_boot_up():
+    result = _run(FaultSpec(kind="nmt_reset", node=3, at_s=1.0))
+    fault = _only_fault(result, "nmt_state")
+    assert fault["joint"] == 2 and 1.0 - 1e-9 <= fault["t_s"] <= 1.0 + 2 * T
+    _assert_safe_after(result, fault["t_s"])
+
+
+def test_bus_off_faults_at_once():
+    result = _run(
+        FaultSpec(kind="error_frames", node=1, start_s=1.0, duration_s=0.001, bus_off=True)
+    )
+    fault = _only_fault(result, "bus_off")
+    assert 1.0 - 1e-9 <= fault["t_s"] <= 1.0 + 2 * T
+    _assert_safe_after(result, fault["t_s"])
+
+
+def test_error_frames_fault_when_the_window_fills_and_not_before():
+    limit = CONFIG.supervisor.error_frame_limit
+    few = _run(FaultSpec(kind="error_frames", node=1, start_s=1.0, duration_s=(limit - 1) * T))
+    assert few.metrics["faults"] == [] and few.metrics["frames"]["error"] == limit - 1
+    result = _run(FaultSpec(kind="error_frames", node=1, start_s=1.0, duration_s=0.5))
+    fault = _only_fault(result, "bus_error")
+    assert 1.0 + (limit - 2) * T <= fault["t_s"] <= 1.0 + limit * T
+    _assert_safe_after(result, fault["t_s"])
+
+
+def test_malformed_and_foreign_frames_are_counted_and_change_nothing():
+    clean = _run()
+    noisy = _run(
+        FaultSpec(kind="frame", node=3, start_s=0.5, duration_s=0.05, cob_id=0x183, data="01"),
+        FaultSpec(kind="frame", node=1, start_s=0.7, duration_s=0.05, cob_id=0x123, data=""),
+        FaultSpec(kind="frame", node=2, start_s=0.9, duration_s=0.05, cob_id=0x185, data="3700"),
+        FaultSpec(kind="frame", node=2, start_s=1.1, duration_s=0.05, cob_id=0x705, data="05"),
+    )
+    assert noisy.metrics["faults"] == []
+    assert noisy.metrics["frames"]["foreign"] - clean.metrics["frames"]["foreign"] == 4 * 50
+    for key in ("q", "dq_hat", "tau_c"):  # a wrong-DLC TPDO is never decoded into a position
+        assert np.array_equal(noisy.telemetry[key], clean.telemetry[key]), key
+
+
+def test_constraint_violation_of_the_measured_arm_faults():
+    # Sec. 3.4's start q(0) = [0.25, 0.4, 0.1] has q1 + q2 + q3 = 0.75: a bound at 0.7 is
+    # violated by the measured arm from the first cycle.
+    constraints = dataclasses.replace(
+        CONFIG.constraints, linear=(LinearConstraint(omega=(1.0, 1.0, 1.0), bias=-0.7),)
+    )
+    result = _run(config=dataclasses.replace(CONFIG, constraints=constraints))
+    fault = _only_fault(result, "constraint_violation")
+    assert fault["t_s"] <= 2 * T
+    _assert_safe_after(result, fault["t_s"])
+
+
+def test_config_file_changed_under_the_daemon_faults_within_a_second(tmp_path: Path):
+    path = tmp_path / "planar3.yaml"
+    shutil.copy(PROJECT_ROOT / "config/planar3.yaml", path)
+    config = load_config(path)
+
+    def touch(done: int, _total: int) -> None:
+        if done == 500:
+            path.write_text(path.read_text() + "# edited\n")
+
+    result = _run(config=config, progress=touch)
+    fault = _only_fault(result, "config_changed")
+    assert 0.5 <= fault["t_s"] <= 1.0 + 2 * T and str(path.name) in fault["message"]
+    _assert_safe_after(result, fault["t_s"])
+
+
+def test_non_finite_estimate_faults_in_the_same_cycle(monkeypatch: pytest.MonkeyPatch):
+    from safehrc.runtime import daemon as daemon_module
+
+    real = daemon_module.make_estimator
+
+    class Poisoned:
+        def __init__(self, inner):
+            self.inner = inner
+            self.calls = 0
+            self.dq_hat = inner.dq_hat.copy()
+            self.tau_ext_hat = inner.tau_ext_hat
+
+        def update(self, q, tau):
+            self.inner.update(q, tau)
+            self.calls += 1
+            self.dq_hat[:] = self.inner.dq_hat
+            if self.calls == 800:
+                self.dq_hat[1] = np.nan
+
+    monkeypatch.setattr(daemon_module, "make_estimator", lambda c, m: Poisoned(real(c, m)))
+    result = _run()
+    fault = _only_fault(result, "non_finite")
+    assert abs(fault["t_s"] - 799 * T) <= T
+    _assert_safe_after(result, fault["t_s"])
