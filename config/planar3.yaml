@@ -30,3 +30,15 @@ task:                                             # Sec. 3.4: q_d = (1 + sin(π/
     - {from_s: 0, to_s: 1000000, offset: [0.5, 0.8, 0.2], amplitude: [0.5, 0.8, 0.2],
        omega_rad_s: 1.0471976, phase_rad: -0.5235988, t_ref_s: 0}
 supervisor: {tpdo_hold_cycles: 3, overrun_limit: 20}
+cdi:                                              # SPEC §3: trained by `safehrc train` (README)
+  enabled: true
+  model: config/cdi_model.npz
+  rule: bayes                                     # posterior over the last s predictions (4.6)
+  s: 5
+reaction:                                         # SPEC §3 reaction modes (control/reaction.py)
+  collision: stop                                 # hold the position at detection until a reset
+  contact: compliant                              # admittance (3.50), K_p = K_d = 50
+  admittance_kp: 50
+  admittance_kd: 50
+  release_s: 0.3
+  return_s: 1.0

@@ -271,3 +271,94 @@ def _print_table(f: dict[str, Any]) -> None:
         f"bus load {f['bus_load_pct']} %; lockstep {ls['realtime_factor']}x real time "
         f"(cycle loop alone {ls['loop_realtime_factor']}x)"
     )
+
+
+# --------------------------------------------------------------------------------- soak
+SOAK_RSS_GROWTH_KB = 1024
+SOAK_OVERRUN_RATIO = 1.2
+
+
+def bare_loop_overruns(period_s: float, seconds: float) -> dict[str, Any]:
+    """The bare sleep loop with overruns counted as the daemon counts them: a wake-up later
+    than one period after its deadline (the slot is lost)."""
+    hist = Histogram()
+    overruns = 0
+    deadline = time.monotonic() + period_s
+    end = deadline + seconds
+    while deadline < end:
+        while (left := deadline - time.monotonic()) > 0:
+            time.sleep(left)
+        late = time.monotonic() - deadline
+        hist.add(late * 1e6)
+        if late > period_s:
+            overruns += 1
+            deadline += period_s * int(late / period_s)  # skip the lost slots, keep phase
+        deadline += period_s
+    return {"wake_latency_us": hist.summary(), "overruns": overruns}
+
+
+def bench_soak(
+    config: DaemonConfig, *, seconds: float, log: Callable[[str], None]
+) -> dict[str, Any]:
+    """``safehrc bench soak``: the realtime daemon + plant processes for ``seconds``, then the
+    bare sleep loop for as long (same run, same scheduling policy). Reports drift (cycles +
+    skipped slots against elapsed time / T), RSS growth after the warm-up, overruns against
+    the bare loop's, wake-latency percentiles, and any fault."""
+    from safehrc.runtime.realtime import reset_scheduler, sched_fifo
+
+    figures: dict[str, Any] = {"machine": machine_info(), "seconds": seconds}
+    hold = max(config.supervisor.tpdo_hold_cycles, BENCH_HOLD_CYCLES)  # as bench loop
+    bench_config = dataclasses.replace(
+        config, supervisor=dataclasses.replace(config.supervisor, tpdo_hold_cycles=hold)
+    )
+    with tempfile.TemporaryDirectory(prefix="safehrc-soak-") as tmp:
+        summary = two_process_run(bench_config, seconds, Path(tmp), log)
+    log(f"bench soak: bare sleep loop {seconds:g} s")
+    granted = sched_fifo(config.realtime.priority)
+    try:
+        bare = bare_loop_overruns(config.period_s, seconds)
+    finally:
+        reset_scheduler()
+    loop = summary["loop"]
+    slots = summary["timing"]["slots"]
+    expected = summary["timing"]["elapsed_slots"]  # ≥ slots by < 1 + one cycle's compute
+    rss = summary["rss"]
+    growth = rss.get("end_kb", 0) - rss.get("warm_kb", rss.get("activated_kb", 0))
+    figures.update(
+        {
+            "cycles": loop["cycles"],
+            "skipped_slots": loop["skipped_slots"],
+            "elapsed_s": round(expected * config.period_s, 3),
+            "drift_cycles": round(slots - expected, 2),
+            "rss_kb": rss,
+            "rss_growth_kb": growth,
+            "overruns": loop["overruns"],
+            "bare_overruns": bare["overruns"],
+            "wake_latency_us": loop["wake_latency_us"],
+            "bare_wake_latency_us": bare["wake_latency_us"],
+            "compute_us": loop["compute_us"],
+            "tpdo_hold_cycles": hold,
+            "faults": summary.get("faults", []),
+            "mode": summary["mode"],
+            "policy": granted.detail if granted.ok else f"SCHED_OTHER ({granted.detail})",
+        }
+    )
+    figures["goals"] = [
+        {"goal": "no drift (|cycles + skipped − elapsed/T| ≤ 1)",
+         "met": abs(slots - expected) <= 1.0, "value": figures["drift_cycles"]},
+        {"goal": "RSS growth < 1 MB", "met": growth < SOAK_RSS_GROWTH_KB, "value": growth},
+        {
+            "goal": "overruns ≤ 1.2 × the bare loop's",
+            "met": loop["overruns"] <= SOAK_OVERRUN_RATIO * max(1, bare["overruns"]),
+            "value": {"daemon": loop["overruns"], "bare": bare["overruns"]},
+        },
+    ]  # fmt: skip
+    w, b = figures["wake_latency_us"], figures["bare_wake_latency_us"]
+    print(f"soak {seconds:g} s: {loop['cycles']} cycles, {loop['skipped_slots']} skipped, "
+          f"drift {figures['drift_cycles']} cycles; RSS growth {growth} KiB; overruns "
+          f"{loop['overruns']} (bare loop {bare['overruns']}); mode {summary['mode']}")  # fmt: skip
+    print(f"wake latency p50/p99/max µs: daemon {w['p50']:.0f}/{w['p99']:.0f}/{w['max']:.0f}, "
+          f"bare {b['p50']:.0f}/{b['p99']:.0f}/{b['max']:.0f}")  # fmt: skip
+    for g in figures["goals"]:
+        print(f"  [{'met' if g['met'] else 'NOT met'}] {g['goal']}: {g['value']}")
+    return figures

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
+import os
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -191,37 +192,70 @@ def aggregate(per_run: Sequence[dict[str, Any]], period_s: float) -> dict[str, A
     }
 
 
+def free_motion_scenarios(config: DaemonConfig, seed: int, minutes: float) -> list[Any]:
+    """Held-out free motion: the evaluation stream's trajectories without interactions, and
+    the fast run near the torque limits (``config/scenarios/cdi-free-fast.yaml``)."""
+    from safehrc.config import PROJECT_ROOT
+    from safehrc.sim_plant.scenario import load_scenario
+    from safehrc.train_dataset import eval_scenarios
+
+    runs = [
+        dataclasses.replace(s, name="cdi-free", disturbances=())
+        for s in eval_scenarios(config, seed=seed, minutes=minutes)
+    ]
+    fast = load_scenario(
+        PROJECT_ROOT / "config/scenarios/cdi-free-fast.yaml",
+        config.dof,
+        [j.node_id for j in config.joints],
+    )
+    return [*runs, fast]
+
+
+def _record_job(job: tuple[DaemonConfig, Any]) -> dict[str, Any]:
+    return run_record(*job)
+
+
 def bench_cdi(
     config: DaemonConfig,
     *,
     seconds: float | None = None,
     log: Callable[[str], None] = print,
     out_dir: Path | None = None,
+    jobs: int | None = None,
 ) -> dict[str, Any]:
-    """Run the held-out evaluation; ``seconds`` caps the simulated interaction time."""
+    """Run the held-out evaluation; ``seconds`` is the simulated time of held-out interaction
+    runs (default 24 min ≈ 480 events); tuning and free-motion runs scale with it."""
+    from concurrent.futures import ProcessPoolExecutor
+
     from safehrc.diagnosis.runtime import bench_cdi_compute
-    from safehrc.train_dataset import eval_scenarios, free_motion_scenarios
+    from safehrc.train_dataset import eval_scenarios
 
     cfg = report_only(config)
     period = cfg.period_s
-    minutes = 30.0 if seconds is None else seconds / 60.0
+    minutes = 24.0 if seconds is None else seconds / 60.0
     wall0 = time.perf_counter()
-
-    def runs(scenarios: Sequence[Any], label: str) -> list[dict[str, Any]]:
-        out = []
-        for i, scenario in enumerate(scenarios):
-            out.append(run_record(cfg, scenario))
-            log(f"{label} {i + 1}/{len(scenarios)}: {scenario.name}")
-        return out
-
-    tuning = runs(eval_scenarios(cfg, seed=10_000, minutes=max(2.0, minutes / 5)), "tuning")
-    held_out = runs(eval_scenarios(cfg, seed=20_000, minutes=minutes), "held-out")
-    free = runs(free_motion_scenarios(cfg, seed=30_000, minutes=max(1.0, minutes / 3)), "free")
+    sets = {
+        "tuning": eval_scenarios(cfg, seed=10_000, minutes=max(2.0, minutes / 4)),
+        "held_out": eval_scenarios(cfg, seed=20_000, minutes=minutes),
+        "free_motion": free_motion_scenarios(cfg, seed=30_000, minutes=max(2.0, minutes / 3)),
+    }
+    workers = jobs or min(2, os.cpu_count() or 1)
+    records: dict[str, list[dict[str, Any]]] = {}
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        for name, scenarios in sets.items():
+            records[name] = []
+            for i, record in enumerate(pool.map(_record_job, [(cfg, s) for s in scenarios])):
+                records[name].append(record)
+                log(
+                    f"{name} {i + 1}/{len(scenarios)}: {record['name']}, "
+                    f"{len(record['events'])} events"
+                )
+    tuning, held_out, free = records["tuning"], records["held_out"], records["free_motion"]
     baseline, tuned_accuracy = tune_baseline(tuning, period)
 
-    def pooled(decide: Callable[[dict[str, Any]], np.ndarray], sets: Sequence[Any]) -> Any:
+    def pooled(decide: Callable[[dict[str, Any]], np.ndarray], runs: Sequence[Any]) -> Any:
         return aggregate(
-            [cdi_metrics(r["t"], decide(r), r["events"], period) for r in sets], period
+            [cdi_metrics(r["t"], decide(r), r["events"], period) for r in runs], period
         )
 
     cdi_decide = lambda r: r["decision"]  # noqa: E731
@@ -241,19 +275,51 @@ def bench_cdi(
             "free_motion": pooled(base_decide, free),
         },
         "compute_us": compute,
-        "diagnose_stage_us": {
-            "p99_max_over_runs": max((s.get("p99", 0.0) for s in stage), default=None)
-        },
-        "runs": {
-            "tuning": [r["name"] for r in tuning],
-            "held_out": [r["name"] for r in held_out],
-            "free_motion": [r["name"] for r in free],
+        "diagnose_stage_us_p99_max_over_runs": max(
+            (s.get("p99", 0.0) for s in stage), default=None
+        ),
+        "runs": {name: [r["name"] for r in recs] for name, recs in records.items()},
+        "simulated_minutes": {
+            name: round(sum(float(r["t"][-1]) for r in recs) / 60.0, 2)
+            for name, recs in records.items()
         },
         "wall_s": round(time.perf_counter() - wall0, 1),
     }
     figures["goals"] = evaluate_goals(figures)
     print_table(figures, log)
+    if out_dir is not None:
+        plot_events(held_out, period, out_dir)
     return figures
+
+
+def plot_events(runs: Sequence[dict[str, Any]], period_s: float, out_dir: Path) -> list[Path]:
+    """A 20 s excerpt of the first held-out run: τ̂_d with the truth labels and κ*."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    run = runs[0]
+    t = run["t"]
+    window = (t >= 10.0) & (t < 30.0)
+    fig, (ax1, ax2) = plt.subplots(2, 1, sharex=True, figsize=(11, 5))
+    ax1.plot(t[window], run["residual"][window], lw=0.6, alpha=0.4)
+    ax1.set_ylabel("momentum residual r [N·m]")
+    for e in run["events"]:
+        if 10.0 <= e["onset_s"] < 30.0:
+            color = "tab:red" if e["kind"] == "collision" else "tab:green"
+            ax1.axvspan(e["onset_s"], e["end_s"], color=color, alpha=0.2)
+            ax2.axvspan(e["onset_s"], e["end_s"], color=color, alpha=0.2)
+    ax2.step(t[window], run["decision"][window], where="post", lw=0.8)
+    ax2.set_yticks([0, 1, 2], ["collision", "contact", "free"])
+    ax2.set_xlabel("t [s]")
+    ax2.set_title("κ* (red: collision, green: contact — ground truth)")
+    fig.tight_layout()
+    path = out_dir / "cdi_events.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return [path]
 
 
 def _free_alarm_rate(figures: dict[str, Any], who: str) -> float | None:

@@ -79,8 +79,9 @@ def _build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default=None, help="write the ground truth (truth.npz) here")
     p.set_defaults(handler=_cmd_plant)
 
-    p = sub.add_parser("bench", help="benchmarks: loop, telemetry, observer, control, cdi")
-    p.add_argument("name", choices=["loop", "telemetry", "observer", "control", "cdi"])
+    p = sub.add_parser("bench", help="benchmarks: loop, soak, telemetry, observer, control, cdi")
+    p.add_argument("name", choices=["loop", "soak", "telemetry", "observer", "control", "cdi"])
+    p.add_argument("--minutes", type=float, default=None, help="soak: duration (default 10)")
     p.add_argument("--config", default=DEFAULT_CONFIG)
     p.add_argument(
         "--seconds", type=float, default=None, help="loop/telemetry: 60 s; observer: scenario cap"
@@ -95,8 +96,8 @@ def _build_parser() -> argparse.ArgumentParser:
 
 def _add_train_commands(sub: Any) -> None:
     """``safehrc train dataset|fit``: the CDI pipeline (the modules declare their options)."""
-    from safehrc.diagnosis import training
     from safehrc import train_dataset
+    from safehrc.diagnosis import training
 
     p = sub.add_parser("train", help="CDI: data set, feature selection, validation, export")
     tsub = p.add_subparsers(parser_class=_Parser, metavar="STEP")
@@ -246,6 +247,11 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         out_dir = Path(args.json).parent / f"bench-{args.name}" if args.json else None
         run = getattr(bench_module, f"bench_{args.name}")
         figures = run(config, seconds=args.seconds, log=log, out_dir=out_dir)
+    elif args.name == "soak":
+        from safehrc.bench import bench_soak
+
+        minutes = 10.0 if args.minutes is None else args.minutes
+        figures = bench_soak(config, seconds=minutes * 60.0, log=log)
     else:
         if args.name == "telemetry":
             from safehrc.bench_telemetry import bench_telemetry

@@ -170,11 +170,20 @@ class SuperTwistingConfig:
 
     c: float = param(50.0, units="1/s", gt=0, doc="c of σ = ė + c e (5.8)")
     alpha: float = param(2.0, units="rad^½/s^{3/2}", gt=0, doc="α_i of A (5.7)")
+    sqrt_layer: float = param(
+        0.01,
+        ge=0,
+        units="rad/s",
+        doc="ε: |σ|^½ sgn σ → σ/(|σ| + ε)^½, finite gain α/√ε at σ = 0 against q̂̇ noise "
+        "(0 = (5.7) as printed)",
+    )
     rho: float = param(50.0, ge=0, doc="ϱ_i of the adaptive law (5.25)")
     sigma0: float = param(0.2, units="rad/s", gt=0, doc="σ0: boundary layer of ‖σ‖ (5.25)")
     kappa: float = param(0.01, units="1/s", ge=0, doc="κ: decay of γ inside the layer (5.25)")
     gamma_initial: float = param(5.0, units="rad/s³", ge=0, doc="γ_i(0) (not given in Ch. 5)")
-    gamma_min: float = param(0.0, ge=0, doc="lower clamp of γ_i")
+    gamma_min: float = param(
+        1.0, ge=0, doc="lower clamp of γ_i: (5.25) can drive γ to 0, which drops the integral"
+    )
     gamma_max: float = param(1.0e4, gt=0, doc="upper clamp of γ_i (γ bounded by construction)")
     anti_windup: bool = param(
         True, doc="freeze ∫sgn σ and γ of a joint whose torque is at its limit and pushing on"
@@ -190,7 +199,9 @@ class SlidingModeConfig:
 
     c: float = param(50.0, units="1/s", gt=0, doc="c of σ = ė + c e")
     k: float = param(20.0, units="rad/s²", gt=0, doc="switching gain")
-    boundary_layer: float = param(0.05, units="rad/s", gt=0, doc="φ of sat(σ/φ)")
+    boundary_layer: float = param(
+        0.5, units="rad/s", gt=0, doc="φ of sat(σ/φ); linear gain k/φ on σ inside the layer"
+    )
     feedforward_tau_ext: bool = param(True, doc="subtract the observer's τ̂_d from τ")
 
 
@@ -247,7 +258,7 @@ class ConstraintsConfig:
     linear: tuple[LinearConstraint, ...] = param(())
     cartesian: tuple[CartesianConstraint, ...] = param(())
     band: float = param(
-        0.05,
+        0.15,
         ge=0,
         units="rad",
         doc="smooth hand-over band inside S, in units of ωᵀq: the reference slows down over "
@@ -322,7 +333,9 @@ class ReactionConfig:
 class CdiConfig:
     """Online CDI (SPEC §3; ``diagnosis.runtime.CdiRuntime``): model file and diagnoser rule."""
 
-    enabled: bool = param(True, doc="run the CDI every cycle on τ̂_d")
+    enabled: bool = param(
+        False, doc="run the CDI every cycle on τ̂_d (a model is robot-specific: off unless asked)"
+    )
     model: str = param(
         "config/cdi_model.npz",
         doc="model file of safehrc train fit, relative to the config file or the repo",

@@ -106,6 +106,7 @@ def test_bus_load_over_100_percent_is_refused(tmp_path, capsys):
         d["robot"] = "lwr4plus"
         d["task"] = {"segments": []}
         d["constraints"] = {"linear": []}
+        d["cdi"] = {"enabled": False}  # the shipped model is the 3-DoF arm's
 
     path = _config(tmp_path, seven_joints)
     scenario = tmp_path / "s.yaml"

@@ -66,7 +66,7 @@ def _closed_loop(params, disturbance, seconds=20.0, limit=1e6, q0=0.2):
 def test_sigma_converges_and_gamma_stays_bounded_under_bounded_eta_dot():
     """η = −d with |d| ≤ 5 and |ḋ| ≤ 6 (Assumption 5): after the reaching phase σ stays near
     zero, e → 0 and γ stays bounded, with the dissertation's Sec. 5.5 gains."""
-    params = SuperTwistingConfig()
+    params = SuperTwistingConfig(sqrt_layer=0.0)  # (5.7) as printed
     t, out = _closed_loop(params, lambda t: 2.0 + 3.0 * np.sin(2.0 * t))
     sigma, gamma, e = out[:, 0], out[:, 1], out[:, 2]
     assert np.max(np.abs(sigma[(t > 5.0)])) < params.sigma0  # inside the layer of (5.25)
@@ -74,6 +74,13 @@ def test_sigma_converges_and_gamma_stays_bounded_under_bounded_eta_dot():
     assert np.max(np.abs(sigma[late])) < 1e-3, np.max(np.abs(sigma[late]))
     assert np.max(np.abs(e[late])) < 1e-5
     assert np.all(np.isfinite(gamma)) and gamma.max() < 100.0 and gamma.min() >= 0.0
+    # with the √-layer (default ε): no finite-time convergence, a small bounded residual
+    smooth = SuperTwistingConfig()
+    assert smooth.sqrt_layer > 0
+    t, out = _closed_loop(smooth, lambda t: 2.0 + 3.0 * np.sin(2.0 * t))
+    late = t > 10.0
+    assert np.max(np.abs(out[late, 0])) < 5e-3 and np.max(np.abs(out[late, 2])) < 1e-4
+    assert out[:, 1].max() < 100.0
 
 
 def test_without_disturbance_gamma_decays_inside_the_layer():

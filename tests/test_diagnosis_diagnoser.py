@@ -26,10 +26,25 @@ LATE = ((0.9, 0.05, 0.05), (0.05, 0.9, 0.05), (0.01, 0.02, 0.97))
 PRIOR = (0.25, 0.25, 0.5)
 
 
-def model(lag: float = 0.0) -> DiagnoserModel:
+def model(lag: tuple[float, float] = (0.0, 0.0)) -> DiagnoserModel:
     return DiagnoserModel(
         bias_ms=(10.0, 300.0), likelihood=(EARLY, LATE), prior=PRIOR, onset_lag_ms=lag
     )
+
+
+def _posterior_run(
+    series: list[int], lik_c: list[tuple[float, ...]], lik_k: list[tuple[float, ...]]
+) -> list[float]:
+    """p(C | R) with per-element rows: collision rows lik_c[j], contact rows lik_k[j], free
+    always the free row."""
+    free = LATE[F]
+    post = [
+        PRIOR[C] * math.prod(lik_c[j][r] for j, r in enumerate(series)),
+        PRIOR[K] * math.prod(lik_k[j][r] for j, r in enumerate(series)),
+        PRIOR[F] * math.prod(free[r] for r in series),
+    ]
+    total = sum(post)
+    return [p / total for p in post]
 
 
 def test_algorithm_1() -> None:
@@ -81,13 +96,17 @@ def test_online_bayes_on_a_collision_series() -> None:
         assert d.update(F) == F
     assert d.bias_ms == -1.0
     assert d.confidence > 0.99
-    # the run starts at the first non-free prediction; b of the newest grows by 1 ms a cycle
+    # the run starts at the first non-free prediction; its age grows by 1 ms a cycle
     d.update(C)
     assert d.bias_ms == 0.0
     d.update(C)
     assert d.bias_ms == 1.0
-    # with the weak early likelihoods, R = (F, F, F, C, C) is the posterior of EARLY rows
-    expected = posterior([F, F, F, C, C], [EARLY] * 5, PRIOR)
+    # lags 0: the newest two are at b = 1, 0 → EARLY rows; the older three predate the onset
+    # under both hypotheses and take the free row
+    free = LATE[F]
+    expected = _posterior_run(
+        [F, F, F, C, C], [free] * 3 + [EARLY[C]] * 2, [free] * 3 + [EARLY[K]] * 2
+    )
     assert d.posterior == pytest.approx(expected, rel=1e-12)
     assert d.decision == max(range(3), key=lambda c: expected[c])
     for _ in range(3):
@@ -99,15 +118,21 @@ def test_online_bayes_on_a_collision_series() -> None:
     assert d.bias_ms == -1.0 and d.decision == F
 
 
-def test_bias_grid_and_onset_lag() -> None:
-    d = OnlineDiagnoser(model(lag=200.0), period_s=0.001, window=300, s=5)
-    d.update(K)  # newest bias 200 ms: nearest grid point 300 → LATE; older ones too (196..199)
-    expected = posterior([F, F, F, F, K], [LATE] * 5, PRIOR)
-    assert d.bias_ms == 200.0
+def test_per_class_onset_lags() -> None:
+    # collisions show at once (lag 0), contacts only after 200 ms: under "contact", the four
+    # free predictions before a first collision prediction are at b = 196..199 (LATE, where a
+    # contact is rarely free); under "collision" they predate the onset (free row)
+    d = OnlineDiagnoser(model(lag=(0.0, 200.0)), period_s=0.001, window=300, s=5)
+    d.update(C)
+    free = LATE[F]
+    expected = _posterior_run([F, F, F, F, C], [free] * 4 + [EARLY[C]], [LATE[K]] * 5)
     assert d.posterior == pytest.approx(expected, rel=1e-12)
-    d2 = OnlineDiagnoser(model(lag=0.0), period_s=0.001, window=300, s=5)
-    d2.update(K)  # bias 0 and below → the smallest grid point (EARLY)
-    assert d2.posterior == pytest.approx(posterior([F, F, F, F, K], [EARLY] * 5, PRIOR), rel=1e-12)
+    assert d.decision == C
+    # with one common lag of 200 ms the same series is judged at b ≈ 200 for both classes
+    same = OnlineDiagnoser(model(lag=(200.0, 200.0)), period_s=0.001, window=300, s=5)
+    same.update(C)
+    expected = _posterior_run([F, F, F, F, C], [LATE[C]] * 5, [LATE[K]] * 5)
+    assert same.posterior == pytest.approx(expected, rel=1e-12)
 
 
 def test_vote_rule_and_its_confidence() -> None:

@@ -117,8 +117,9 @@ def test_batch_is_joint_major() -> None:
         np.testing.assert_allclose(x[:, k * 18 : (k + 1) * 18], single, rtol=1e-12, atol=1e-12)
 
 
+@pytest.mark.parametrize("backend", ["jit", "numpy"])
 @pytest.mark.parametrize("spectrum", ["sliding", "rfft"])
-def test_incremental_equals_batch(spectrum: str) -> None:
+def test_incremental_equals_batch(spectrum: str, backend: str) -> None:
     rng = np.random.default_rng(7)
     n, total = 3, 12_000
     # drift + noise + bursts, with an offset so that the moments see (τ̄/σ) ≫ 1 at times
@@ -126,7 +127,7 @@ def test_incremental_equals_batch(spectrum: str) -> None:
     sig += rng.standard_normal((total, n))
     sig[4000:4200] += 8.0 * np.sin(np.arange(200) * 0.09)[:, None]
     names = feature_names(n)
-    inc = IncrementalFeatures(names, n, L, FS, spectrum=spectrum)
+    inc = IncrementalFeatures(names, n, L, FS, spectrum=spectrum, backend=backend)
     rows, windows = [], []
     for t in range(total):
         inc.push(sig[t])
@@ -139,11 +140,12 @@ def test_incremental_equals_batch(spectrum: str) -> None:
     np.testing.assert_allclose(got, expected, rtol=1e-9, atol=1e-9)
 
 
-def test_selected_subset_and_reset() -> None:
+@pytest.mark.parametrize("backend", ["jit", "numpy"])
+def test_selected_subset_and_reset(backend: str) -> None:
     rng = np.random.default_rng(3)
     sig = rng.standard_normal((900, 2))
     subset = ["j2.skew", "j1.crest", "j1.mean", "j2.median", "j1.e_i", "j2.rng"]
-    inc = IncrementalFeatures(subset, 2, L, FS)
+    inc = IncrementalFeatures(subset, 2, L, FS, backend=backend)
     for x in sig[:700]:
         inc.push(x)
     got = inc.compute().copy()
@@ -157,3 +159,10 @@ def test_selected_subset_and_reset() -> None:
     np.testing.assert_allclose(inc.compute(), [full[n] for n in subset], rtol=1e-9, atol=1e-12)
     with pytest.raises(ValueError):
         IncrementalFeatures(["j3.mean"], 2)
+    # a median-only selection (no spectrum) and a spectrum-only one, on the same signal
+    for sel in (["j1.median"], ["j2.f_star", "j1.e_rt20"]):
+        inc = IncrementalFeatures(sel, 2, L, FS, backend=backend)
+        for x in sig[:700]:
+            inc.push(x)
+        full = dict(zip(feature_names(2), batch_features(sig[None, 400:700], FS)[0], strict=True))
+        np.testing.assert_allclose(inc.compute(), [full[n] for n in sel], rtol=1e-9, atol=1e-12)

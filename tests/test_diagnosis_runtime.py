@@ -13,7 +13,7 @@ import yaml
 from safehrc.config import PROJECT_ROOT, load_config
 from safehrc.diagnosis import FREE
 from safehrc.diagnosis.classifier import read_npz, write_npz
-from safehrc.diagnosis.diagnoser import posterior
+from safehrc.diagnosis.diagnoser import OnlineDiagnoser
 from safehrc.diagnosis.features import batch_features
 from safehrc.diagnosis.runtime import CdiRuntime, bench_cdi_compute
 from safehrc.diagnosis.training import add_arguments, fit
@@ -80,9 +80,10 @@ def test_runtime_equals_batch_pipeline(model_file: Path) -> None:
     # the synthetic events are found: a collision and a contact decision somewhere after them
     assert 0 in decisions[1000:1500] and 1 in decisions[2000:2700]
     assert set(decisions[: L + 200]) == {FREE}
-    # the diagnoser saw exactly these predictions: its posterior is (4.4) over the last s
-    d = cdi.diagnoser
-    assert d.posterior == pytest.approx(posterior(predictions[-d.s :], d._liks, d._prior))
+    # the diagnoser saw exactly these predictions: a fresh one fed them agrees every cycle
+    fresh = OnlineDiagnoser(cdi.diagnoser.model, 0.001, L)
+    assert [fresh.update(r) for r in predictions] == decisions
+    assert fresh.posterior == pytest.approx(cdi.diagnoser.posterior, rel=1e-12)
 
 
 def _kinds() -> tuple[str, ...]:
@@ -134,7 +135,7 @@ def test_daemon_config_cdi_section(tmp_path: Path, model_file: Path) -> None:
     base = yaml.safe_load((PROJECT_ROOT / "config/planar3.yaml").read_text())
 
     def write(cdi: dict[str, object]) -> Path:
-        cfg = dict(base, cdi=cdi)
+        cfg = dict(base, cdi={"enabled": True, **cdi})
         path = tmp_path / "c.yaml"
         path.write_text(yaml.safe_dump(cfg))
         return path

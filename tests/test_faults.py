@@ -149,3 +149,32 @@ def test_non_finite_estimate_faults_in_the_same_cycle(monkeypatch: pytest.Monkey
     fault = _only_fault(result, "non_finite")
     assert abs(fault["t_s"] - 799 * T) <= T
     _assert_safe_after(result, fault["t_s"])
+
+
+@pytest.mark.parametrize("cycles", [1, 5, None])
+def test_tpdo_loss_is_held_within_budget_then_faults(cycles):
+    """TPDO loss of 1 cycle, 5 cycles and for good on every drive, hold budget 50: the held
+    joints are extrapolated linearly from the last velocity estimate (no feedback through
+    the observer, which would diverge) and the fault comes at budget + 1 cycles."""
+    hold = 50
+    config = dataclasses.replace(
+        CONFIG, supervisor=dataclasses.replace(CONFIG.supervisor, tpdo_hold_cycles=hold)
+    )
+    duration = None if cycles is None else cycles * T
+    faults = [
+        FaultSpec(kind="drop_tpdo", node=n, start_s=1.0, duration_s=duration) for n in (1, 2, 3)
+    ]
+    result = _run(*faults, config=config)
+    tel = result.telemetry
+    k0 = int(np.flatnonzero(tel["fresh_mask"] != 0b111)[0])  # the first cycle without TPDOs
+    if cycles is not None:
+        assert result.metrics["faults"] == []
+        assert all(d["tpdo_missing"] == cycles for d in result.metrics["drives"])
+        return
+    fault = _only_fault(result, "tpdo_timeout")
+    assert abs(fault["t_s"] - (tel["t"][k0] + hold * T)) < 1e-9  # the (budget + 1)-th missing
+    held = tel["q"][k0 : k0 + hold]
+    slope = (held[-1] - held[0]) / ((hold - 1) * T)
+    np.testing.assert_allclose(slope, tel["dq_hat"][k0 - 1], atol=1e-9)  # linear, frozen q̂̇
+    assert np.abs(held - tel["q"][k0 - 1]).max() < 0.1
+    _assert_safe_after(result, fault["t_s"])

@@ -287,3 +287,52 @@ def test_explicit_entries_load(tmp_path: Path) -> None:
     x = samples(event)
     assert x.min() < -0.3  # the rebound, opposite to the blow
     assert event.end_s == pytest.approx(1.06)
+
+
+def test_plant_records_labels_and_the_state_dependent_torque(tmp_path: Path) -> None:
+    """Lockstep run: truth τ_d = J(q)ᵀ F w at the plant's own q, labels = the events, and
+    the run directory holds true_label and truth_events.json."""
+    import json
+
+    from safehrc.config import load_config
+    from safehrc.simulate import run_simulation
+
+    config = load_config(PROJECT_ROOT / "config" / "planar3.yaml")
+    path = tmp_path / "s.yaml"
+    path.write_text(
+        textwrap.dedent(
+            """\
+            name: cart
+            duration_s: 2.0
+            plant: {initial: {q: [0.25, 0.4, 0.1], dq: [0.45, 0.73, 0.18]}, substeps: 1}
+            disturbances:
+              - {kind: collision, at_s: 0.5, duration_s: 0.08, link: 2, force_n: [0, 15],
+                 frame: link}
+              - {kind: contact, at_s: 1.0, duration_s: 0.6, link: 1, point: mid,
+                 force_n: [6, -8]}
+            """
+        ),
+        encoding="utf-8",
+    )
+    scenario = load_scenario(path, 3, (1, 2, 3))
+    result = run_simulation(config, scenario, tmp_path / "run", plots=False)
+    truth = result.truth
+    events = truth["events"]
+    assert [e["kind"] for e in events] == ["collision", "contact"]
+    model = load_robot_model("planar3", PROJECT_ROOT)
+    world = Disturbances(scenario.disturbances, 3, model=model)
+    for t, q, tau, label in zip(
+        truth["t"], truth["q"], truth["tau_ext"], truth["label"], strict=True
+    ):
+        np.testing.assert_allclose(tau, world.torque(float(t), q=q), atol=1e-12)
+        assert label == world.label(float(t))
+    labels = truth["label"]
+    assert np.count_nonzero(labels == COLLISION) == 80
+    assert np.count_nonzero(labels == CONTACT) == 600
+    assert max(events[0]["peak_abs_nm"]) > 3.0 and events[1]["peak_abs_nm"][2] == 0.0
+    saved = np.load(tmp_path / "run" / "telemetry.npz")
+    np.testing.assert_array_equal(saved["true_label"], labels)
+    on_disk = json.loads((tmp_path / "run" / "truth_events.json").read_text(encoding="utf-8"))
+    assert [(e["kind"], e["onset_s"], e["end_s"]) for e in on_disk] == [
+        (e["kind"], e["onset_s"], e["end_s"]) for e in events
+    ]

@@ -93,7 +93,6 @@ class CbfSafetyFilter:
         tau_ext: np.ndarray | None = None,
     ) -> np.ndarray:
         p = self.params
-        n = q.shape[0]
         r = self.r
         mass = np.array(self.model.mass_matrix(q))
         bias = self._bias_torque
@@ -143,5 +142,4 @@ class CbfSafetyFilter:
             self.active[:] = (w @ a) >= upper[:r] - 1e-9
         np.dot(mass, a, out=self.tau)
         self.tau += bias
-        del n
         return self.tau

@@ -235,7 +235,8 @@ class ReferenceShaper:
             cart_z = np.array(
                 [self.h_cartesian(q_d, k) + self._margin[k] for k in range(self.n_cartesian)]
             )
-            if np.any(cart_z > -self.band[nl:]) or self._warm:
+            # rows further in than 2w have the plain bound 0 and q_d strictly inside it
+            if np.any(cart_z > -2.0 * self.band[nl:]) or self._warm:
                 rows_used = self.rows.shape[0]
         if rows_used > nl:
             x = self._lin_point

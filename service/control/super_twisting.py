@@ -9,7 +9,11 @@ q̇ (and so ė) is the observer's q̂̇ (encoders only). Discretisation: forward
 uses ∫sgn σ up to k−1, then the integral and γ advance (explicit, as the ST's standard
 discrete form); γ is clamped to [γ_min, γ_max] (bounded by construction, and reported).
 
-Beyond the dissertation, both switchable in config:
+Beyond the dissertation, all switchable in config:
+
+* ``sqrt_layer`` ε: |σ|^½ sgn σ → σ/(|σ| + ε)^½. The printed term has infinite gain at σ = 0,
+  which in discrete time turns the q̂̇ noise into torque chatter; with ε the gain near zero is
+  α/√ε, and for |σ| ≫ ε the term is the printed one.
 
 * ``feedforward_tau_ext``: − τ̂_d, the observer's lumped external/unmodelled torque, so the ST
   only has to reject the estimation residual (a 10 N·m push is η ≈ 20–170 rad/s² on the
@@ -105,10 +109,15 @@ class SuperTwistingController:
         np.multiply(self._e, p.c, out=self.sigma)
         self.sigma += self._de  # (5.8)
         np.sign(self.sigma, out=self._sgn)
-        # (5.7): u = −α |σ|^½ sgn σ − γ ∫sgn σ
+        # (5.7): u = −α |σ|^½ sgn σ − γ ∫sgn σ  (with ε > 0: −α σ / (|σ| + ε)^½)
         np.abs(self.sigma, out=self._u)
-        np.sqrt(self._u, out=self._u)
-        self._u *= self._sgn
+        if p.sqrt_layer > 0.0:
+            self._u += p.sqrt_layer
+            np.sqrt(self._u, out=self._u)
+            np.divide(self.sigma, self._u, out=self._u)
+        else:
+            np.sqrt(self._u, out=self._u)
+            self._u *= self._sgn
         self._u *= -p.alpha
         self._u -= self.gamma * self.integral
         # (5.28)

@@ -11,15 +11,18 @@ else contact if ≥ 2 are contact, else free; its ι is the same posterior of th
 
 The bias b at runtime (the dissertation treats it as a given parameter) is *estimated*: a run
 starts at the first non-free prediction after the window R was all free, and ends when R is all
-free again (s free predictions in a row). While a run is on, the newest prediction's bias is
+free again (s free predictions in a row). While a run is on, the hypothesis "C began lag_C
+before the run started" gives each element its bias
 
-    b_s = (cycles since the run started) · T + onset_lag,   b_j = b_s − (s − j) · T,
+    b_j(C) = (cycles since the run started) · T + lag_C − (s − j) · T,
 
-with ``onset_lag`` the median bias at which the classifier first leaves "free" on held-out events
-(measured by the training; the event began before the classifier noticed it). Biases are clipped
-to the measured grid [b_min, l] and read from the nearest grid point. With no run on, the
-likelihoods at b = l are used (a window that would show a whole event). The classes are coded
-as ``safehrc.diagnosis`` (collision 0, contact 1, free 2).
+with lag_C the median bias at which the classifier first leaves "free" on held-out events of
+class C (measured by the training: collisions show within ~10 ms, contacts much later — one
+common lag would make the first collision predictions look like a contact's, see the tests).
+Elements with b_j(C) < 0 predate the hypothesised onset and take the free row p(r | free);
+others read the matrix at the nearest grid point (clipped to [b_min, l]). With no run on, the
+likelihoods at b = l are used. Class codes as ``safehrc.diagnosis`` (collision 0, contact 1,
+free 2).
 
 Pure Python floats over a preallocated ring: the per-cycle cost is a few µs and allocates no
 arrays.
@@ -52,8 +55,9 @@ class DiagnoserModel:
     """likelihood[i][C][r] = p(r | C, b = bias_ms[i]); rows sum to 1, entries > 0."""
     prior: tuple[float, ...]
     """p(C), (3,), sums to 1."""
-    onset_lag_ms: float = 0.0
-    """Bias of the first non-free prediction on held-out events (median) [ms]."""
+    onset_lag_ms: tuple[float, float] = (0.0, 0.0)
+    """lag_C for collision and contact: median bias of the first non-free prediction on
+    held-out events of that class [ms]."""
 
     def check(self) -> str | None:
         """An "expected …" text if inconsistent, else None."""
@@ -69,8 +73,9 @@ class DiagnoserModel:
                     return "likelihood rows of positive probabilities summing to 1"
         if len(self.prior) != N_CLASSES or min(self.prior) <= 0 or abs(sum(self.prior) - 1) > 1e-6:
             return "a prior of 3 positive probabilities summing to 1"
-        if not math.isfinite(self.onset_lag_ms) or self.onset_lag_ms < 0:
-            return "onset_lag_ms ≥ 0"
+        lags = self.onset_lag_ms
+        if len(lags) != 2 or not all(math.isfinite(v) and v >= 0 for v in lags):
+            return "onset_lag_ms: two lags ≥ 0 (collision, contact)"
         return None
 
 
@@ -164,17 +169,17 @@ class OnlineDiagnoser:
         self._by_ms = [self._lik[self._grid_index(b)] for b in range(int(self.window_ms) + 1)]
         self._last_ms = len(self._by_ms) - 1
         self._steady = self._by_ms[-1]
+        self._free_row = self._steady[FREE]  # p(r | free), the same at every b
         self._prior = [float(p) for p in model.prior]
         self._ring = [FREE] * s  # oldest first after rotation in _series
         self._pos = 0
         self._free_run = s
         self._run_cycles = -1  # cycles since the run started; -1 = no run
         self._series = [FREE] * s
-        self._liks: list[list[list[float]]] = [self._steady] * s
         self.decision = FREE
         self.confidence = 1.0
         self.posterior = [0.0, 0.0, 1.0]
-        self.bias_ms = -1.0  # estimated bias of the newest prediction; -1 = no run
+        self.bias_ms = -1.0  # cycles·T since the current run started; -1 = no run
         self.reset()
 
     def _grid_index(self, bias_ms: float) -> int:
@@ -210,26 +215,36 @@ class OnlineDiagnoser:
             self._run_cycles = -1 if self._free_run >= s else self._run_cycles + 1
         elif prediction != FREE:
             self._run_cycles = 0
-        series, liks = self._series, self._liks
-        if self._run_cycles >= 0:
-            newest = self._run_cycles * self.period_ms + self.model.onset_lag_ms
-            self.bias_ms = newest
-            by_ms, last = self._by_ms, self._last_ms
-            for j in range(s):
-                b = round(newest - (s - 1 - j) * self.period_ms)
-                liks[j] = by_ms[0 if b < 0 else (b if b < last else last)]
-        else:
-            self.bias_ms = -1.0
-            for j in range(s):
-                liks[j] = self._steady
+        series = self._series
         for j in range(s):
             series[j] = self._ring[(self._pos + j) % s]
         post = self.posterior
-        for c in range(N_CLASSES):
-            p = self._prior[c]
+        if self._run_cycles >= 0:
+            self.bias_ms = self._run_cycles * self.period_ms
+            by_ms, last, free_row = self._by_ms, self._last_ms, self._free_row
+            for c in (COLLISION, CONTACT):
+                newest = self.bias_ms + self.model.onset_lag_ms[c]
+                p = self._prior[c]
+                for j in range(s):
+                    b = round(newest - (s - 1 - j) * self.period_ms)
+                    if b < 0:  # before the hypothesised onset
+                        p *= free_row[series[j]]
+                    else:
+                        p *= by_ms[b if b < last else last][c][series[j]]
+                post[c] = p
+            p = self._prior[FREE]
             for j in range(s):
-                p *= liks[j][c][series[j]]
-            post[c] = p
+                p *= free_row[series[j]]
+            post[FREE] = p
+        else:
+            self.bias_ms = -1.0
+            steady = self._steady
+            for c in range(N_CLASSES):
+                p = self._prior[c]
+                row = steady[c]
+                for j in range(s):
+                    p *= row[series[j]]
+                post[c] = p
         total = post[0] + post[1] + post[2]
         for c in range(N_CLASSES):
             post[c] /= total

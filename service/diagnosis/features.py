@@ -50,14 +50,16 @@ Choices where the dissertation is silent or ambiguous (written down here, used e
 per cycle into preallocated arrays (runtime). Both run the same arithmetic so that they agree
 to rounding (tests/test_diagnosis_features.py).
 
-Incremental design (measured, ``bench_features`` below, 3 joints): the window is a contiguous
-view into a doubled ring (every sample stored at i and i + l), so no copy is needed. Moments are
-computed directly from the window each cycle (centred sums by BLAS dot products, ≈ 1 µs each)
-instead of running power sums: the cost is the same at this size (numpy's per-call overhead
-dominates) and central moments from raw power sums lose ~(τ̄/σ)⁴ of relative precision. The
-spectrum is one rfft of the window per cycle (≈ 6 µs for 3 joints) rather than a sliding DFT
-(≈ 2.5 µs): the rfft is exact and identical to the batch path, the sliding DFT drifts and
-needs re-syncing, and the 3.5 µs difference is not needed within the 60 µs budget.
+Incremental design (measured with ``bench_features`` and ``runtime.bench_cdi_compute``, 3 joints,
+X* of 42 features): the window is a contiguous view into a doubled ring (every sample stored at
+i and i + l), so no copy is needed. The spectrum is updated by the sliding DFT
+C_k ← (C_k + s_k (τ_new − τ_old)) e^{j2πk/l} (O(n m) per cycle) and re-synchronised by an
+exact rfft every l cycles, so rounding drift stays at ~1e-13. Moments are centred sums over the
+window (direct, not running power sums: those lose ~(τ̄/σ)⁴ of relative precision when τ̂_d
+has an offset). Backend ``"jit"`` (default) runs push and compute as two numba kernels
+(``features_jit``): push ≈ 1.3 µs, compute ≈ 6 µs; backend ``"numpy"`` (the reference, same
+results to ~1e-13) needs ≈ 4 µs + 30 µs because at this size numpy's per-call overhead, not
+arithmetic, is the cost (≈ 40 ufunc calls and two per-joint Python loops per cycle).
 """
 
 from __future__ import annotations
@@ -65,6 +67,7 @@ from __future__ import annotations
 import cmath
 import math
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -239,9 +242,13 @@ class IncrementalFeatures:
         sample_rate_hz: float = 1000.0,
         spectrum: str = "sliding",
         resync: int | None = None,
+        backend: str = "jit",
     ) -> None:
         if spectrum not in ("sliding", "rfft"):
             raise ValueError(f"spectrum must be 'sliding' or 'rfft', got {spectrum!r}")
+        if backend not in ("jit", "numpy"):
+            raise ValueError(f"backend must be 'jit' or 'numpy', got {backend!r}")
+        self.backend = backend
         self.spec = SpectrumLayout(window, sample_rate_hz)
         self.n_joints = n_joints
         self.window = window
@@ -299,6 +306,17 @@ class IncrementalFeatures:
             self._band[:low, i] = 1.0
         self._low = np.zeros((n, len(SUB_BANDS_HZ)))
         self._spectral_rows: list[list[float]] = [[0.0] * n for _ in range(10)]
+        self._x = np.zeros(n)
+        self._scratch = np.zeros(L)
+        self._jit: Any = None
+        if backend == "jit":
+            from safehrc.diagnosis import features_jit
+
+            self._jit = features_jit
+            # compile (or load from the cache) now, never inside a cycle
+            self.push(self._x)
+            self._jit_compute(self.window_view())
+            self.reset()
 
     @property
     def full(self) -> bool:
@@ -318,6 +336,24 @@ class IncrementalFeatures:
         """Append one sample τ̂_d (n,) [N·m]; the oldest drops out after l samples."""
         p = self._pos
         ring = self._ring
+        if self._jit is not None:
+            x = self._x
+            x[:] = tau_ext_hat
+            self._jit.push_sample(
+                ring,
+                p,
+                self.window,
+                x,
+                self._c,
+                self.spec.scale,
+                self._twiddle,
+                self._sliding and self._need_spectrum,
+            )
+            self._pos = p + 1 if p + 1 < self.window else 0
+            if self._count < self.window:
+                self._count += 1
+            self._since_sync += 1
+            return
         if self._sliding and self._need_spectrum:
             # C_k ← (C_k + s_k (τ_new − τ_old)) e^{j2πk/l}: the window's first sample moves on
             np.subtract(tau_ext_hat, ring[:, p], out=self._diff)
@@ -339,6 +375,10 @@ class IncrementalFeatures:
     def compute(self) -> FloatArray:
         """Selected features of the current window into ``values`` (and return it)."""
         w = self.window_view()
+        if self._jit is not None:
+            self._jit_compute(w)
+            self._table_flat.take(self._index, out=self.values)
+            return self.values
         tab = self._table
         mean = tab[0]
         np.dot(w, self._mean_weights, out=mean)
@@ -371,6 +411,28 @@ class IncrementalFeatures:
             self._spectrum()
         self._table_flat.take(self._index, out=self.values)
         return self.values
+
+    def _jit_compute(self, w: FloatArray) -> None:
+        """All features by the compiled kernel (``features_jit``)."""
+        if self._need_spectrum and (not self._sliding or self._since_sync >= self._resync):
+            np.fft.rfft(w, axis=1, out=self._c)
+            self._c *= self.spec.scale
+            self._since_sync = 0
+        lows = self.spec.low_bins
+        self._jit.window_features(
+            self._ring,
+            self._pos,
+            self.window,
+            self._c,
+            self.spec.freq_hz,
+            self.spec.df_hz,
+            lows[0],
+            lows[1],
+            self._need_median,
+            self._need_spectrum,
+            self._scratch,
+            self._table,
+        )
 
     def _moments(self, w: FloatArray, mean: FloatArray) -> None:
         """#2–#4, (4.1): centred sums of the window (see the module doc for why direct)."""

@@ -22,15 +22,27 @@ _TINY = 1e-20
 
 
 @njit(cache=True, nogil=True)
-def sliding_dft(
-    c: np.ndarray, diff: np.ndarray, scale: np.ndarray, twiddle: np.ndarray
+def push_sample(
+    ring: np.ndarray,
+    pos: int,
+    window: int,
+    x: np.ndarray,
+    c: np.ndarray,
+    scale: np.ndarray,
+    twiddle: np.ndarray,
+    sliding: bool,
 ) -> None:  # pragma: no cover - compiled
-    """C_k ← (C_k + s_k Δτ) e^{j2πk/l} for every joint (the window moved by one sample)."""
+    """Write sample x (n,) at ring[:, pos] and ring[:, pos + l]; with ``sliding`` update the
+    scaled spectrum first: C_k ← (C_k + s_k (x − x_oldest)) e^{j2πk/l}."""
     n, m = c.shape
     for j in range(n):
-        dj = diff[j]
-        for k in range(m):
-            c[j, k] = (c[j, k] + scale[k] * dj) * twiddle[k]
+        xj = x[j]
+        if sliding:
+            dj = xj - ring[j, pos]
+            for k in range(m):
+                c[j, k] = (c[j, k] + scale[k] * dj) * twiddle[k]
+        ring[j, pos] = xj
+        ring[j, pos + window] = xj
 
 
 @njit(cache=True, nogil=True)

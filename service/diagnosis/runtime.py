@@ -131,7 +131,8 @@ class CdiRuntime:
 
     @property
     def bias_ms(self) -> float:
-        """The diagnoser's estimate of the time since the current event began [ms]; −1 = none."""
+        """Time since the current run of non-free predictions began [ms]; −1 = none (the
+        diagnoser adds each class's onset lag to it)."""
         return self.diagnoser.bias_ms
 
     def reset(self) -> None:
@@ -194,7 +195,7 @@ def _diagnoser_model(meta: dict[str, Any], file: str) -> DiagnoserModel:
                 tuple(tuple(float(p) for p in row) for row in m) for m in d["likelihood"]
             ),
             prior=tuple(float(p) for p in d["prior"]),
-            onset_lag_ms=float(d.get("onset_lag_ms", 0.0)),
+            onset_lag_ms=_lags(d.get("onset_lag_ms", 0.0)),
         )
     except (KeyError, TypeError, ValueError) as exc:
         raise ConfigError(file, "meta.diagnoser", "bias_ms, likelihood, prior", str(exc)) from None
@@ -202,6 +203,14 @@ def _diagnoser_model(meta: dict[str, Any], file: str) -> DiagnoserModel:
     if problem:
         raise ConfigError(file, "meta.diagnoser", problem, "an inconsistent table")
     return model
+
+
+def _lags(value: Any) -> tuple[float, float]:
+    """onset_lag_ms: [collision, contact] (a single number applies to both)."""
+    if isinstance(value, int | float):
+        return float(value), float(value)
+    collision, contact = value
+    return float(collision), float(contact)
 
 
 # ---------------------------------------------------------------- benchmark

@@ -24,7 +24,8 @@ Steps, on a data set file of the CDI contract (``safehrc train dataset``):
    predictions on the training split (5 folds by group; each fold's model fitted on the other
    folds' training windows, predicting the fold's b-windows and free windows), Laplace-smoothed;
    the free row is the same at every b. The test split stays untouched for the report.
-   ``onset_lag_ms`` = median bias of the first non-free out-of-fold prediction per event.
+   ``onset_lag_ms`` = per class (collision, contact), the median bias of the first non-free
+   out-of-fold prediction of its events.
 6. Export (``classifier.write_npz``, byte-reproducible) + JSON report + plot of accuracy vs b.
 
 Deterministic: ``--seed`` fixes the folds, ReliefF's sample and the models' initialisation;
@@ -80,19 +81,18 @@ def model_grid(name: str) -> list[dict[str, Any]]:
             for a in ("identity", "logistic", "tanh", "relu")
         ]
         return lda + knn + svm + mlp
-    if name == "medium":
+    if name == "medium":  # Tab. 4.1 thinned to fit ≈ 15 min on 2 cores (the shipped model)
         return (
             [{"family": "lda", "solver": s} for s in ("svd", "lsqr", "eigen")]
             + [
                 {"family": "knn", "k": k, "metric": m}
                 for k in (5, 10, 20)
-                for m in ("canberra", "euclidean", "manhattan")
+                for m in ("canberra", "euclidean")
             ]
             + [{"family": "svm", "C": c, "kernel": "rbf"} for c in (1.0, 10.0, 100.0)]
             + [
                 {"family": "mlp", "hidden": h, "activation": a}
-                for h in (16, 32, 48, 64)
-                for a in ("logistic", "tanh", "relu")
+                for h, a in ((48, "logistic"), (32, "relu"), (100, "tanh"))
             ]
         )
     if name == "reduced":
@@ -370,21 +370,24 @@ def likelihood_tables(
         m[FREE] = free_counts
         counts.append(m)
     lik = likelihood_from_counts(np.array(counts), LAPLACE_ALPHA)
-    first: list[int] = []
-    for g in np.unique(ds.group[events]):
-        at = events & (ds.group == g)
-        hits = ds.bias_ms[at][pred[at] != FREE]
-        if hits.size:
-            first.append(int(hits.min()))
-    lag = float(np.median(first)) if first else 0.0
+    lags, detected = [], []
+    for c in (COLLISION, CONTACT):
+        first: list[int] = []
+        for g in np.unique(ds.group[events & (ds.label == c)]):
+            at = events & (ds.group == g)
+            hits = ds.bias_ms[at][pred[at] != FREE]
+            if hits.size:
+                first.append(int(hits.min()))
+        lags.append(float(np.median(first)) if first else 0.0)
+        detected.append(len(first))
     n_events = int(np.unique(ds.group[events]).size)
     return {
         "bias_ms": [float(b) for b in biases],
         "likelihood": lik.tolist(),
         "counts": np.array(counts).tolist(),
-        "onset_lag_ms": lag,
+        "onset_lag_ms": lags,
         "events": n_events,
-        "events_ever_detected": len(first),
+        "events_ever_detected": sum(detected),
     }
 
 
@@ -664,7 +667,7 @@ def print_summary(report: dict[str, Any]) -> None:
     )
     d = report["diagnoser"]
     print(
-        f"diagnoser: onset lag {d['onset_lag_ms']:.0f} ms; Algorithm 1 confidences at 50 ms "
+        f"diagnoser: onset lags {d['onset_lag_ms']} ms; Algorithm 1 confidences at 50 ms "
         + ", ".join(f"{k} {v:.3f}" for k, v in d["algorithm1_confidence_at_50ms"].items())
     )
     if "seconds" in report:

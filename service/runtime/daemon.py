@@ -116,6 +116,7 @@ class Daemon:
         self._q_used = np.zeros(n)
         self._hold_cycles = config.supervisor.tpdo_hold_cycles
         self._streak_used = np.zeros(n, dtype=np.int64)
+        self._dq_frozen = np.zeros(n)  # q̂̇ of each joint's last cycle with its encoder
         self._fresh_bits = 1 << np.arange(n, dtype=np.int64)  # fresh TPDO mask, bit j = joint j
         self.mode = Mode.ENABLING
         self.events: list[dict[str, Any]] = []
@@ -135,6 +136,13 @@ class Daemon:
         self.link.start()
         self.lifecycle = "CONFIGURED"
         self.log(f"configured {self.link.n} drives on {len(self.link.groups)} bus(es)")
+        cdi = self.config.cdi
+        self.log(
+            f"CDI: {cdi.model} ({cdi.rule}, s = {cdi.s}); reactions: collision "
+            f"{self.config.reaction.collision}, contact {self.config.reaction.contact}"
+            if self.cdi is not None
+            else "CDI: off (cdi.enabled is false): no collision/contact reactions"
+        )
 
     def activate(self) -> None:
         self.clock.start(self.link)
@@ -168,6 +176,7 @@ class Daemon:
             self._measuring = True
             self.estimator.update(q, self._tau_sent[self.link.cycle % 2])
             self._estimated_cycles += 1
+            np.copyto(self._dq_frozen, self.estimator.dq_hat, where=self.link.fresh)
         dq_hat = self.estimator.dq_hat
         t3 = time.perf_counter_ns()
         if self.cdi is not None and self._estimated_cycles > self._cdi_warmup_cycles:
@@ -206,15 +215,18 @@ class Daemon:
 
     def _measured_q(self, q_held: np.ndarray) -> np.ndarray:
         """Joint angles [rad] (n,) for this cycle: a joint whose TPDO is missing (held within
-        the budget) is extrapolated with the last velocity estimate, q + q̂̇ T · (cycles
-        missing), so that neither the observer nor the controller sees the arm stop dead."""
+        the budget) is extrapolated linearly, q + q̂̇₀ T · (cycles missing), so that neither
+        the observer nor the controller sees the arm stop dead.
+
+        q̂̇₀ is the velocity estimate of the last cycle that had the joint's encoder: the
+        observer fed with its own extrapolation would close a loop on itself, q̂̇ → q → q̂̇,
+        and diverge within tens of cycles (measured: 20 ms with a hold budget of 50)."""
         link = self.link
         if not self._measuring or link.fresh.all():
             return q_held
-        # within the hold budget only: beyond it the cycle is in FAULT, and an extrapolation
-        # without end would drive the observer away (it keeps running for a later reset)
+        # within the hold budget only: beyond it the cycle is in FAULT
         np.minimum(link.missing_streak, self._hold_cycles, out=self._streak_used)
-        np.multiply(self.estimator.dq_hat, self._streak_used, out=self._q_used)
+        np.multiply(self._dq_frozen, self._streak_used, out=self._q_used)
         self._q_used *= self.config.period_s
         self._q_used += q_held
         return self._q_used

@@ -16,7 +16,9 @@ before the shutdown ramp (after the emergency stop on an exception).
 from __future__ import annotations
 
 import json
+import os
 import threading
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -30,6 +32,9 @@ from safehrc.runtime.realtime import apply_realtime, reset_scheduler, restore_gc
 from safehrc.telemetry import telemetry_service
 
 FLIGHT_RECORDER_CYCLES = 2000
+RSS_WARMUP_S = 10.0
+"""RSS is sampled at activation, after this much of the cycle (allocations of the first
+cycles: histograms, caches) and at the end; growth = end − warm (``bench soak``)."""
 
 
 def run_daemon(
@@ -59,10 +64,15 @@ def run_daemon(
         daemon.activate()
         mode = daemon.mode
         ready = False
+        first_slot = clock.next_deadline  # the first cycle's deadline (set by activate)
+        rss = {"activated_kb": rss_kb()}
+        warm_cycles = round(RSS_WARMUP_S / config.period_s)
         try:
             while not stop.is_set() and (duration is None or daemon.t < duration):
                 daemon.step()
                 pacer.tick()
+                if daemon.link.cycle == warm_cycles:  # once: RSS after the warm-up
+                    rss["warm_kb"] = rss_kb()
                 if daemon.mode is not mode:
                     mode = daemon.mode
                     notifier.status(f"{mode.name}, cycle {daemon.link.cycle}")
@@ -76,12 +86,21 @@ def run_daemon(
         finally:
             reset_scheduler()
             restore_gc()
+        # Drift: the slots the cycle ran or skipped against the time that passed since its
+        # first deadline (bench soak); the stop ramp's cycles come after and are not in it.
+        timing = {
+            "slots": daemon.link.cycle + daemon.stats.skipped_slots,
+            "elapsed_slots": (time.monotonic() - first_slot) / config.period_s,
+        }
+        rss["end_kb"] = rss_kb()
         mode_at_stop = daemon.mode.name
         notifier.stopping()
         notifier.status(f"STOPPING from {mode_at_stop}, cycle {daemon.link.cycle}")
         daemon.shutdown()
         summary = daemon.summary()
         summary["mode"] = mode_at_stop  # what the cycle was doing when asked to stop
+        summary["timing"] = timing
+        summary["rss"] = rss
         summary["events"] = len(daemon.events)
         summary["faults"] = [
             {k: e[k] for k in ("t_s", "fault", "message")}
@@ -97,3 +116,13 @@ def run_daemon(
             for event in daemon.events:
                 fh.write(json.dumps(event, separators=(",", ":")) + "\n")
     return summary
+
+
+def rss_kb() -> int:
+    """Resident set size of this process [KiB] (/proc/self/statm; 0 where there is none)."""
+    try:
+        with open("/proc/self/statm", encoding="ascii") as fh:
+            resident_pages = int(fh.read().split()[1])
+    except (OSError, ValueError, IndexError):
+        return 0
+    return resident_pages * os.sysconf("SC_PAGE_SIZE") // 1024

@@ -1,0 +1,141 @@
+"""Process-level faults (issue 6) with `safehrc plant` and `safehrc run` as two realtime
+processes over udp_multicast in a private network namespace: SIGKILL of the plant ⇒ the
+daemon faults on the missing TPDOs, commands the safe state, writes the event with its flight
+record and exits 1; SIGTERM of the daemon ⇒ torque ramped to zero, drives disabled, exit 0."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from safehrc.bench import MULTICAST_GROUP, config_to_yaml
+from safehrc.config import PROJECT_ROOT, load_config
+from tests.transport import netns, netns_unavailable_reason, run_in_netns, skip_or_fail
+
+pytestmark = [pytest.mark.netns, pytest.mark.timeout(240)]
+
+SCENARIO = PROJECT_ROOT / "config/scenarios/thesis-observer-sin-nodist.yaml"
+EXE = [sys.executable, "-m", "safehrc.cli"]
+
+
+def _config_file(tmp_path: Path, **supervisor: int) -> Path:
+    config = load_config(PROJECT_ROOT / "config/planar3.yaml")
+    bus = dataclasses.replace(config.bus, interface="udp_multicast", channel=MULTICAST_GROUP)
+    config = dataclasses.replace(
+        config,
+        bus=bus,
+        # a shared 2-core machine stalls the plant now and then: budgets wide enough that
+        # only the injected fault trips them
+        supervisor=dataclasses.replace(config.supervisor, overrun_limit=5000, **supervisor),
+        realtime=dataclasses.replace(config.realtime, lock_memory=False),
+        telemetry=dataclasses.replace(config.telemetry, enabled=False),
+    )
+    path = tmp_path / "config.yaml"
+    path.write_text(config_to_yaml(config))
+    return path
+
+
+def _wait_ready(proc: subprocess.Popen[str], prefix: str, timeout_s: float = 60) -> None:
+    assert proc.stderr is not None
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        line = proc.stderr.readline()
+        if line.startswith(prefix):
+            return
+        if not line and proc.poll() is not None:
+            pytest.fail(f"process exited {proc.returncode} before '{prefix}'")
+    pytest.fail(f"no '{prefix}' within {timeout_s} s")
+
+
+def _start(ns: str, cfg: Path, out: Path) -> tuple[subprocess.Popen[str], subprocess.Popen[str]]:
+    plant = run_in_netns(
+        ns,
+        [*EXE, "plant", "--config", str(cfg), "--scenario", str(SCENARIO), "--duration", "60",
+         "--out", str(out)],
+        stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    _wait_ready(plant, "plant:")
+    daemon = run_in_netns(
+        ns,
+        [*EXE, "run", "--config", str(cfg), "--duration", "30", "--out", str(out)],
+        stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    return plant, daemon
+
+
+def _require_netns() -> None:
+    reason = netns_unavailable_reason()
+    if reason:
+        skip_or_fail(reason, "SAFEHRC_REQUIRE_NETNS")
+
+
+def _wait_nominal(daemon: subprocess.Popen[str]) -> None:
+    _wait_ready(daemon, "configured ")
+    time.sleep(2.0)  # enabled and tracking
+    assert daemon.poll() is None
+
+
+def test_sigkill_of_the_plant_faults_the_daemon_safely(tmp_path: Path) -> None:
+    _require_netns()
+    cfg = _config_file(tmp_path, tpdo_hold_cycles=50)
+    with netns() as ns:
+        plant, daemon = _start(ns, cfg, tmp_path)
+        try:
+            _wait_nominal(daemon)
+            plant.send_signal(signal.SIGKILL)
+            plant.wait(timeout=10)
+            time.sleep(1.0)
+            daemon.send_signal(signal.SIGTERM)  # it stays up in FAULT until told to stop
+            _, err = daemon.communicate(timeout=60)
+        finally:
+            for proc in (plant, daemon):
+                if proc.poll() is None:
+                    proc.kill()
+    assert daemon.returncode == 1, err[-2000:]
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["mode"] == "FAULT"
+    (fault,) = summary["faults"]
+    assert fault["fault"] == "tpdo_timeout", fault
+    events = [json.loads(x) for x in (tmp_path / "events.jsonl").read_text().splitlines()]
+    (event,) = [e for e in events if e["kind"] == "fault"]
+    record = event["flight_record"]
+    assert len(record["t"]) == 200
+    # the cycles after the fault command zero torque (the record ends at the fault's cycle)
+    assert "FAULT at" in err
+
+
+def test_sigterm_ramps_to_zero_disables_the_drives_and_exits_0(tmp_path: Path) -> None:
+    _require_netns()
+    cfg = _config_file(tmp_path, tpdo_hold_cycles=200)
+    with netns() as ns:
+        plant, daemon = _start(ns, cfg, tmp_path)
+        try:
+            _wait_nominal(daemon)
+            t_term = time.monotonic()
+            daemon.send_signal(signal.SIGTERM)
+            _, err = daemon.communicate(timeout=60)
+            stopped_in = time.monotonic() - t_term
+            time.sleep(0.5)
+            plant.send_signal(signal.SIGTERM)
+            plant.wait(timeout=30)
+        finally:
+            for proc in (plant, daemon):
+                if proc.poll() is None:
+                    proc.kill()
+    assert daemon.returncode == 0, err[-2000:]
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["mode"] == "NOMINAL" and summary["faults"] == []
+    # every drive left OPERATION ENABLED (disable operation, then voltage off)
+    assert all(d["state"] != "OPERATION ENABLED" for d in summary["drives"]), summary["drives"]
+    truth = np.load(tmp_path / "truth.npz")
+    tau = truth["tau_applied"]
+    assert np.abs(tau[-100:]).max() == 0.0  # the plant's last 100 ms: no torque applied
+    print(f"SIGTERM → exit in {stopped_in:.2f} s")
