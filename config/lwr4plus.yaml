@@ -19,19 +19,20 @@ drives: {dcf: vendor/maxon/epos4_50_15_node1.dcf, heartbeat_ms: 100}
 observer:
   kind: ismo
   friction: {coulomb_nm: [], viscous_nms: []}
-controller:                                       # SPEC §4, Sec. 5.5 gains
+controller:                                       # SPEC §4, Sec. 5.5 gains but α = 6: the wrist
+                                                  # (m77 ≈ 1e-4 kg·m²) needs more than α = 2
   kind: super_twisting
   kp: 200
   kd: 36
   rate_limit_nm_per_cycle: 10.0
-  super_twisting: {c: 50, alpha: 2, rho: 50, sigma0: 0.2, kappa: 0.01, gamma_initial: 5,
+  super_twisting: {c: 50, alpha: 6, rho: 50, sigma0: 0.2, kappa: 0.01, gamma_initial: 5,
                    anti_windup: true, feedforward_tau_ext: true}
 constraints:
   linear: []
   cartesian:                                      # a table top at z = 0.35 m: flange z ≥ 0.35 m
     - {link: flange, normal: [0, 0, -1], offset: -0.35, margin: 0.02}
   cartesian_band: 0.02
-  cartesian_iterations: 2
+  cartesian_iterations: 1                       # warm-started from the last q_r: one step per cycle
 task:                                             # hold the start pose (scenarios give the task)
   segments:
     - {from_s: 0, to_s: 1000000, offset: [0, 0.5, 0, -1.2, 0, 0.8, 0],

@@ -20,8 +20,15 @@ observer:                                         # SPEC §2; designed for T = 1
          initial: measured}
   momentum: {k_o: 100, velocity: filtered_difference}
   friction: {coulomb_nm: [], viscous_nms: []}     # F̂ (identified), empty = none
-controller: {kind: pd, kp: 200, kd: 36}          # (3.44): K_P = 200 I, K_D = 36 I
+controller:                                       # SPEC §4: adaptive super-twisting (5.28)
+  kind: super_twisting                            # or pd (3.44), smc, cbf_pd (baselines)
+  kp: 200                                         # pd: K_P = 200 I, K_D = 36 I (3.44)
+  kd: 36
+  super_twisting: {c: 50, alpha: 2, rho: 50, sigma0: 0.2, kappa: 0.01,   # Sec. 5.5
+                   gamma_initial: 5, gamma_min: 1.0, sqrt_layer: 0.01,
+                   anti_windup: true, feedforward_tau_ext: true}
 constraints:
+  band: 0.15                                      # smooth hand-over inside the safe set
   linear:                                         # Sec. 5.5: -3 <= q1 + q2 + q3 <= 3
     - {omega: [1, 1, 1], bias: -3.0, margin: 0.1}
     - {omega: [-1, -1, -1], bias: -3.0, margin: 0.1}

@@ -150,6 +150,18 @@ def _percentiles_us(ns: np.ndarray) -> dict[str, float]:
     }
 
 
+def thesis_setup(config: DaemonConfig) -> DaemonConfig:
+    """The dissertation's observer experiments (Sec. 3.4/3.5): computed-torque PD (3.44) on
+    the observer's q̂̇, no constraint shaping, no CDI reactions — the disturbances are test
+    inputs for the estimator, not interactions to react to."""
+    return dataclasses.replace(
+        config,
+        controller=dataclasses.replace(config.controller, kind="pd"),
+        constraints=dataclasses.replace(config.constraints, linear=(), cartesian=()),
+        cdi=dataclasses.replace(config.cdi, enabled=False),
+    )
+
+
 def _observer(config: DaemonConfig, **changes: Any) -> DaemonConfig:
     return dataclasses.replace(config, observer=dataclasses.replace(config.observer, **changes))
 
@@ -319,6 +331,7 @@ def bench_observer(
     (default ./bench-observer)."""
     from safehrc.sim_plant.scenario import load_scenario
 
+    config = thesis_setup(config)
     model = load_robot_model(_robot_spec(config), config.base_dir)
     files = scenarios or sorted(PROJECT_ROOT.glob(SCENARIO_GLOB))
     node_ids = [j.node_id for j in config.joints]

@@ -89,6 +89,12 @@ def _build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", default=None, help="write the figures as JSON here")
     p.set_defaults(handler=_cmd_bench)
 
+    from safehrc import report_html  # matplotlib is imported only when a page is rendered
+
+    p = sub.add_parser("report", help="one self-contained HTML page from `sim` run directories")
+    report_html.add_arguments(p)
+    p.set_defaults(handler=report_html.main)
+
     _add_train_commands(sub)
     _add_telemetry_commands(sub)
     return parser

@@ -326,6 +326,13 @@ class ReactionConfig:
     admittance_kp: float = param(50.0, gt=0, units="N·m/rad", doc="K_p of (3.50)")
     admittance_kd: float = param(50.0, gt=0, units="N·m·s/rad", doc="K_d of (3.50)")
     release_s: float = param(0.3, gt=0, units="s", doc="free this long ⇒ return from COMPLIANT")
+    collision_upgrade_s: float = param(
+        0.2,
+        ge=0,
+        units="s",
+        doc="a collision decision within this time of becoming COMPLIANT stops the arm; later "
+        "ones in the same contact do not (an event is identified at its onset)",
+    )
     return_s: float = param(1.0, gt=0, units="s", doc="minimum-jerk return to the task")
 
 

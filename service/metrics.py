@@ -1,7 +1,8 @@
 """metrics.json (DESIGN.md, Contracts) from a run's telemetry and the plant's ground truth.
 
 Pure functions of arrays. Observer metrics use t > 0.1 s (DESIGN.md); ``constraint_max`` is the
-max over time and constraints of ωᵀq + ω̄ on the *true* joint angles (≤ 0: never violated).
+max over time and every hard constraint (ωᵀq + ω̄, Cartesian nᵀp(q) − offset) on the *true*
+joint angles (≤ 0: never violated; ``control.metrics``).
 """
 
 from __future__ import annotations
@@ -180,16 +181,6 @@ def cdi_metrics(
     }
 
 
-def constraint_values(config: DaemonConfig, q: np.ndarray) -> np.ndarray:
-    """h_i(q) = ω_iᵀ q + ω̄_i for every cycle and constraint, shape (cycles, constraints)."""
-    linear = config.constraints.linear
-    if not linear:
-        return np.zeros((q.shape[0], 0))
-    omega = np.array([c.omega for c in linear])
-    bias = np.array([c.bias for c in linear])
-    return q @ omega.T + bias
-
-
 def compute_metrics(
     config: DaemonConfig,
     scenario_name: str,
@@ -198,7 +189,12 @@ def compute_metrics(
     summary: dict[str, Any],
     mode_changes: list[dict[str, Any]],
     events: list[dict[str, Any]],
+    model: Any = None,
 ) -> dict[str, Any]:
+    """metrics.json of a run; ``model`` (the daemon's RobotModel) adds the Cartesian
+    constraints to ``control.constraint_max``."""
+    from safehrc.control.metrics import control_metrics
+
     period = config.period_s
     i_d, i_t = align(telemetry, truth, period)
     t = telemetry["t"][i_d]
@@ -207,7 +203,6 @@ def compute_metrics(
     late = t > OBSERVER_T_MIN_S
     nominal = telemetry["mode"][i_d] == NOMINAL
     tau_c = telemetry["tau_c"]
-    h = constraint_values(config, q_true)
     loop = summary["loop"]
     loads = [b["load_pct"] for b in summary["bus"].values()]
     observer = observer_metrics(
@@ -236,12 +231,12 @@ def compute_metrics(
                 if nominal.any()
                 else []
             ),
-            "constraint_max": float(h.max()) if h.size else None,
-            "violation_s": round(float(np.any(h > 0, axis=1).sum()) * period, 6),
             "tau_total_variation_nm": [
                 float(v) for v in np.abs(np.diff(tau_c, axis=0)).sum(axis=0)
             ],
             "tau_peak_nm": [float(v) for v in np.abs(tau_c).max(axis=0)] if tau_c.size else [],
+            # every hard constraint (linear and Cartesian), admissible-q_d tracking, γ range
+            **control_metrics(config, telemetry, truth, model),
         },
         "cdi": cdi_metrics(
             t, telemetry["cdi_decision"][i_d], list(truth.get("events", [])), period

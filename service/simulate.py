@@ -125,7 +125,14 @@ def run_simulation(
         summary = daemon.summary()
     wall = time.perf_counter() - wall0
     metrics = compute_metrics(
-        cfg, scenario.name, telemetry, truth, summary, daemon.mode_changes, daemon.events
+        cfg,
+        scenario.name,
+        telemetry,
+        truth,
+        summary,
+        daemon.mode_changes,
+        daemon.events,
+        daemon.model,
     )
     metrics["lockstep"] = {  # whole run (setup included) and the cycle loop alone
         "wall_s": round(wall, 3),
@@ -143,6 +150,7 @@ def run_simulation(
             "seed": scenario.seed,
             "joints": [j.name for j in cfg.joints],
             "modes": ["ENABLING", "NOMINAL", "COMPLIANT", "STOPPED", "FAULT", "STOPPING"],
+            "constraints": dataclasses.asdict(cfg.constraints),  # as the run had them
         }
         files = write_run(out_dir, metrics, daemon.events, telemetry, truth, meta, plots=plots)
     return SimResult(metrics, daemon.events, telemetry, truth, wall, files)

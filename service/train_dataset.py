@@ -21,9 +21,9 @@ motion) and cut fixed-length windows (Sec. 4.2.3). This builder does the same in
    apart where no event lies inside the window and the last event ended ≥ ``MARGIN_MS``
    before it, sampled to as many as the run's collision + contact b = L windows (ratio
    collision : contact : free ≈ 1 : 1 : 2). A window that is not all NOMINAL, or starts in
-   the run's first ``WARMUP_S``, is dropped (counted in meta); so is every window of an event
-   no joint felt (largest |τ_d| < ``MIN_PEAK_NM``, e.g. a force along a link), as the
-   dissertation dropped "unrecognizable pHRI waveforms" (Sec. 4.2.3).
+   the run's first ``WARMUP_S`` (0 by default), is dropped (counted in meta); so is every
+   window of an event no joint felt (largest |τ_d| < ``MIN_PEAK_NM``, e.g. a force along a
+   link), as the dissertation dropped "unrecognizable pHRI waveforms" (Sec. 4.2.3).
 4. Groups: one id per event (all its windows) and per free stretch between events; the 3:1
    train/test split is drawn per class over groups with ``--seed``, so no group is split.
 
@@ -43,6 +43,7 @@ import dataclasses
 import hashlib
 import json
 import math
+import os
 import sys
 import time
 from collections.abc import Sequence
@@ -62,8 +63,9 @@ BIASES_MS = tuple(range(10, WINDOW + 1, 10))
 """Biases b [ms] written for every event (b = L is the training window)."""
 MARGIN_MS = 50
 """Free windows end at least this long after the last event's end (the observer's tail)."""
-WARMUP_S = 1.0
-"""No window starts before this (observer start transient); events start later."""
+WARMUP_S = 0.0
+"""No window starts before this. 0: free windows may hold the observer's start transient
+(the daemon's CDI sees it too, from its first full window on); events start at 1.5 s."""
 MIN_PEAK_NM = 1.0
 """Events whose largest joint torque stays below this are left out (the dissertation dropped
 "unrecognizable pHRI waveforms", Sec. 4.2.3); their time stays excluded from free windows."""
@@ -154,7 +156,9 @@ def main(config: DaemonConfig, args: argparse.Namespace) -> int:
     )
     out.parent.mkdir(parents=True, exist_ok=True)
     arrays: dict[str, Any] = dict(dataset)
-    np.savez_compressed(out, **arrays)
+    partial = out.with_name(out.name + ".partial.npz")  # readers never see a half file
+    np.savez_compressed(partial, **arrays)
+    os.replace(partial, out)
     meta = json.loads(str(dataset["meta"]))
     log(f"wrote {out}: {json.dumps(meta['counts'])} in {meta['wall_s']:.0f} s")
     return 0
@@ -541,7 +545,7 @@ def cut_windows(
     leaving = busy[: max(0, rows - 1)] & ~busy[1:rows]
     stretch_of = np.concatenate([[0], np.cumsum(leaving)])
     if candidates and n_event_full:
-        take = min(len(candidates), 2 * n_event_full)
+        take = min(len(candidates), n_event_full)  # free = collision + contact: 1 : 1 : 2
         chosen = np.sort(rng.choice(len(candidates), size=take, replace=False))
         for c in chosen:
             end = candidates[int(c)]

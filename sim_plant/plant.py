@@ -323,8 +323,8 @@ class SimulatedPlant:
                 self._send(channel, frames)
         self._send(channel, service)
         for frame in faults.injected_at(cycle):
-            i = self._joint_of_node.get(frame.node)
-            if i is not None and self._channel_of[i] is channel:
+            joint = self._joint_of_node.get(frame.node)
+            if joint is not None and self._channel_of[joint] is channel:
                 channel.bus.send(
                     can.Message(
                         arbitration_id=frame.can_id,

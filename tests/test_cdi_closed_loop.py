@@ -22,9 +22,7 @@ FREE_RUN = load_scenario(
 
 
 def _with(*events: InteractionSpec, duration_s: float, **changes) -> SimResult:
-    scenario = dataclasses.replace(
-        FREE_RUN, duration_s=duration_s, disturbances=events, **changes
-    )
+    scenario = dataclasses.replace(FREE_RUN, duration_s=duration_s, disturbances=events, **changes)
     return run_simulation(CONFIG, scenario, None, plots=False)
 
 
@@ -40,41 +38,42 @@ def test_free_motion_raises_nothing():
 
 @pytest.fixture(scope="module")
 def collision() -> SimResult:
-    hit = InteractionSpec(kind="collision", at_s=2.0, duration_s=0.1, peak_nm=(0.0, 10.0, 6.0))
-    return _with(hit, duration_s=3.5, operator=(OperatorCommand(at_s=3.0, command="reset"),))
+    # at 4.5 s the arm is far from its constraint (Σq ≈ 0.2 rad): the shaped hold is q_c itself
+    hit = InteractionSpec(kind="collision", at_s=4.5, duration_s=0.1, peak_nm=(0.0, 10.0, 6.0))
+    return _with(hit, duration_s=6.0, operator=(OperatorCommand(at_s=5.5, command="reset"),))
 
 
 def test_a_collision_stops_and_holds_the_arm_until_a_reset(collision: SimResult):
     modes = _modes(collision)
     stops = [t for t, to in modes if to == "STOPPED"]
-    assert len(stops) == 1 and 2.0 < stops[0] <= 2.0 + 0.05, modes  # within 50 ms of onset
+    assert len(stops) == 1 and 4.5 < stops[0] <= 4.5 + 0.05, modes  # within 50 ms of onset
     tel = collision.telemetry
     t_stop = stops[0]
-    held = (tel["t"] >= t_stop) & (tel["t"] < 3.0)
+    held = (tel["t"] >= t_stop) & (tel["t"] < 5.5)
     assert np.all(tel["mode"][held] == Mode.STOPPED)  # latched: the event ends, STOPPED stays
     q_c = tel["q"][np.flatnonzero(tel["t"] >= t_stop)[0]]
     assert np.ptp(tel["q_r"][held], axis=0).max() == 0.0
     np.testing.assert_allclose(tel["q_r"][held][0], q_c)  # holds the position at detection
-    settled = (tel["t"] > t_stop + 0.4) & (tel["t"] < 3.0)
+    settled = (tel["t"] > t_stop + 0.4) & (tel["t"] < 5.5)
     assert np.abs(tel["q"][settled] - q_c).max() < 0.02
     assert np.abs(tel["dq_hat"][settled]).max() < 0.05
-    # the reset at 3.0 s returns to the task
-    assert ("NOMINAL" in [to for t, to in modes if t >= 3.0]) and tel["mode"][-1] == Mode.NOMINAL
+    # the reset at 5.5 s returns to the task
+    assert ("NOMINAL" in [to for t, to in modes if t >= 5.5]) and tel["mode"][-1] == Mode.NOMINAL
     event = collision.metrics["cdi"]["events"][0]
     assert event["truth"] == "collision" and event["decision"] == "collision"
 
 
 def test_a_contact_makes_the_arm_compliant_then_it_resumes():
-    push = InteractionSpec(kind="contact", at_s=2.0, duration_s=1.0, peak_nm=(0.0, 4.0, 3.0))
-    result = _with(push, duration_s=5.0)
+    push = InteractionSpec(kind="contact", at_s=4.0, duration_s=1.0, peak_nm=(0.0, 4.0, 3.0))
+    result = _with(push, duration_s=7.0)
     modes = _modes(result)
     tos = [to for _, to in modes]
     assert tos[:3] == ["NOMINAL", "COMPLIANT", "NOMINAL"], modes
     t_compliant, t_back = modes[1][0], modes[2][0]
-    assert 2.0 < t_compliant < 2.2 and 3.0 < t_back < 3.8
+    assert 4.0 < t_compliant < 4.2 and 5.0 < t_back < 5.8
     tel = result.telemetry
     # while compliant the reference yields to the push: q_r − q_d in the push's direction
-    during = (tel["t"] > 2.6) & (tel["t"] < 3.0)
+    during = (tel["t"] > 4.6) & (tel["t"] < 5.0)
     assert np.all((tel["q_r"] - tel["q_d"])[during][:, 1] > 0.01)
     assert "STOPPED" not in tos
     # after the return (return_s) the arm tracks its task again

@@ -104,7 +104,7 @@ def test_bad_constraint_and_gain_config_is_a_config_error(tmp_path):
             "robots/lwr4plus.urdf", str(PROJECT_ROOT / "config/robots/lwr4plus.urdf")
         ).replace("normal: [0, 0, -1]", "normal: [0, 0, -2]")
     )
-    with pytest.raises(ConfigError, match="constraints.cartesian\\[0\\].normal"):
+    with pytest.raises(ConfigError, match=r"constraints\.cartesian\[0\]\.normal"):
         load_config(bad)
     bad.write_text(
         text.replace(

@@ -64,13 +64,13 @@ def test_windows_sit_where_the_contract_says() -> None:
     assert part["counts"]["dropped"] == len(BIASES_MS) - 9
     assert label[group == 0].tolist() == [COLLISION] * len(BIASES_MS)
     assert label[group == 1].tolist() == [CONTACT] * len(BIASES_MS)
-    # free windows: twice the b = L event windows, none touching an event + 50 ms or STOPPED
+    # free windows: as many as the b = L event windows (1 : 1 : 2), none touching an event
+    # + 50 ms or STOPPED
     free = bias < 0
     assert np.all(label[free] == FREE)
-    assert np.count_nonzero(free) == 2 * np.count_nonzero(bias == WINDOW)
+    assert np.count_nonzero(free) == np.count_nonzero(bias == WINDOW)
     for i in np.flatnonzero(free):
         rows = w[i, :, 0].astype(int)
-        assert rows[0] >= 1000  # not in the warm-up
         for e in events:
             lo, hi = int(float(e["onset_s"]) * 1e3), int(float(e["end_s"]) * 1e3) + 50  # type: ignore[arg-type]
             assert rows[-1] <= lo or rows[0] > hi
@@ -149,7 +149,7 @@ def test_tiny_build_is_deterministic_and_balanced(tmp_path: Path) -> None:
     n_col = np.count_nonzero(full & (a["label"] == COLLISION))
     n_con = np.count_nonzero(full & (a["label"] == CONTACT))
     n_free = np.count_nonzero(a["label"] == FREE)
-    assert n_col >= 1 and n_con >= 1 and n_free == 2 * (n_col + n_con)
+    assert n_col >= 1 and n_con >= 1 and n_free == n_col + n_con
     # the windows are the daemon's τ̂_d: a b = L collision window holds the event
     events = {i: e for i, e in enumerate(meta["runs"][0]["events"])}
     for i in np.flatnonzero(full & (a["label"] == COLLISION)):

@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from safehrc.bench_observer import convergence_time, replay
+from safehrc.bench_observer import convergence_time, replay, thesis_setup
 from safehrc.config import PROJECT_ROOT, FrictionEstimateConfig, load_config
 from safehrc.estimation import make_observer
 from safehrc.metrics import align
@@ -20,7 +20,7 @@ from safehrc.models.planar3 import Planar3Model
 from safehrc.sim_plant.scenario import Scenario, load_scenario
 from safehrc.simulate import SimResult, run_simulation
 
-CONFIG = load_config(PROJECT_ROOT / "config/planar3.yaml")
+CONFIG = thesis_setup(load_config(PROJECT_ROOT / "config/planar3.yaml"))
 SCENARIOS = PROJECT_ROOT / "config/scenarios"
 T = CONFIG.period_s
 

@@ -94,12 +94,20 @@ def test_contact_admittance_yields_to_the_push_then_releases() -> None:
     kp = 50.0
     modes = _modes(admittance_kp=kp, admittance_kd=50.0, release_s=0.2, return_s=0.5)
     _run(modes, [FREE] * 100, np.zeros(2), np.zeros(2))
-    held = modes.q_r.copy()
     push = np.array([5.0, -2.0])
     rows = _run(modes, [CONTACT] * 10000, np.zeros(2), push)
     assert (rows[:, -1] == Reaction.COMPLIANT).all()
+    assert modes.rate == 0.0  # the task slowed to rest (over return_s) and waits
+    assert np.abs(rows[-100:, 2:4]).max() < 1e-4  # only the admittance still settling
     # steady state of ė = (−K_p e + τ̂_d)/K_d after 10 time constants: e = τ̂_d / K_p
-    np.testing.assert_allclose(modes.q_r - held, push / kp, rtol=1e-3)
+    ref = _task()
+    ref.sample(modes.task_t)
+    np.testing.assert_allclose(modes.q_r - ref.q_d, push / kp, rtol=1e-3)
+    # entering COMPLIANT does not step the reference's velocity (no impact-like transient)
+    modes2 = _modes()
+    before = _run(modes2, [FREE] * 300, np.zeros(2), np.zeros(2))
+    after = _run(modes2, [CONTACT] * 3, np.zeros(2), np.zeros(2))
+    assert np.abs(after[0, 2:4] - before[-1, 2:4]).max() < 1e-2
     # free for release_s ⇒ return (NOMINAL) with the task still where it waited
     rows = _run(modes, [FREE] * 199, np.zeros(2), np.zeros(2))
     assert (rows[:, -1] == Reaction.COMPLIANT).all()
@@ -132,3 +140,20 @@ def test_operator_pause_ramps_to_rest_along_the_path_and_resume_ramps_back() -> 
     trapezoid = lambda x: 0.5 * T * (x[1:] + x[:-1])  # noqa: E731
     assert np.abs(np.diff(q_r, axis=0) - trapezoid(dq_r)).max() < 1e-5
     assert np.abs(np.diff(dq_r, axis=0) - trapezoid(ddq_r)).max() < 1e-4
+
+
+def test_a_collision_decision_late_in_a_contact_episode_yields_instead_of_stopping() -> None:
+    modes = _modes(collision_upgrade_s=0.2, release_s=0.1, return_s=0.5)
+    _run(modes, [FREE] * 10, np.zeros(2), np.zeros(2))
+    _run(modes, [CONTACT] * 100, np.zeros(2), np.ones(2))  # 100 ms into the contact
+    modes.on_decision(COLLISION, np.ones(2))
+    assert modes.mode is Reaction.STOPPED  # within collision_upgrade_s: an impact after all
+    modes = _modes(collision_upgrade_s=0.2, release_s=0.1, return_s=0.5)
+    _run(modes, [CONTACT] * 300, np.zeros(2), np.ones(2))
+    rows = _run(modes, [COLLISION] * 5 + [FREE] * 150 + [COLLISION] * 5, np.zeros(2), np.ones(2))
+    # late in the contact, and during the return after it: yield, never stop
+    assert Reaction.STOPPED not in rows[:, -1]
+    assert rows[0, -1] == Reaction.COMPLIANT and rows[-1, -1] == Reaction.COMPLIANT
+    _run(modes, [FREE] * 1000, np.zeros(2), np.zeros(2))  # released, returned: episode over
+    modes.on_decision(COLLISION, np.zeros(2))
+    assert modes.mode is Reaction.STOPPED

@@ -7,8 +7,9 @@ Pure functions of the recorded telemetry and the plant's ground truth:
 * ``tracking_rmse_admissible_rad``: RMSE of q − q_r over the NOMINAL cycles in which q_d lies
   in the safe set S (s_i(q_d) ≤ 0 for all rows, margins included);
 * ``tau_total_variation_nm`` Σ|τ_k − τ_{k−1}| per joint (chattering);
-* ``gamma_min`` / ``gamma_max`` of the super-twisting gain, replayed from the recorded σ inputs
-  (``replay_gamma``; exact while no joint saturated, which ``saturated_cycles`` counts).
+* ``gamma_min`` / ``gamma_max`` of the super-twisting gain as recorded each cycle
+  (``replay_gamma`` recomputes it from the recorded σ inputs: exact while no joint saturated,
+  which ``saturated_cycles`` counts).
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from safehrc.metrics import align, rmse
 from safehrc.models.base import RobotModel
 
 NOMINAL = 1  # runtime.daemon.Mode.NOMINAL
-CONTROLLED = (0, 1)  # modes in which the daemon calls the controller (ENABLING, NOMINAL)
+CONTROLLED = (0, 1, 2, 3)  # modes in which the daemon calls the controller (runtime.daemon)
 
 
 def hard_constraint_values(
@@ -105,15 +106,10 @@ def control_metrics(
         "saturated_cycles": int(np.any(np.abs(tau) >= limit - 1e-9, axis=1).sum()),
     }
     if config.controller.kind == "super_twisting":
+        # γ as the controller had it (recorded each cycle; anti-windup and modes included)
         rows = np.isin(telemetry["mode"], CONTROLLED)
-        gamma = replay_gamma(
-            config.controller.super_twisting,
-            period,
-            telemetry["q"][rows],
-            telemetry["dq_hat"][rows],
-            telemetry["q_r"][rows],
-            telemetry["dq_r"][rows],
-        )
-        out["gamma_min"] = [float(v) for v in gamma.min(axis=0)]
-        out["gamma_max"] = [float(v) for v in gamma.max(axis=0)]
+        gamma = telemetry["gamma"][rows] if "gamma" in telemetry else np.zeros((0, config.dof))
+        if gamma.size:
+            out["gamma_min"] = [float(v) for v in gamma.min(axis=0)]
+            out["gamma_max"] = [float(v) for v in gamma.max(axis=0)]
     return out

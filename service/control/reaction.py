@@ -65,9 +65,11 @@ def min_jerk(tau: float) -> tuple[float, float, float]:
 class ReactionModes:
     """Mode machine + reference shaping by mode; ``on_decision`` then ``reference`` per cycle.
 
-    The task clock's rate r moves between 0 and 1 only through minimum-jerk *ramps* (a return
-    from STOPPED/COMPLIANT/FAULT, an operator pause or resume), each of ``return_s``; a ramp
-    also fades out an offset e₀ between the held reference and the task (module docstring).
+    Two independent pieces make the reference: the task clock, whose rate r moves between 0
+    and 1 only through minimum-jerk *ramps* of ``return_s`` (slowing for a contact, an
+    operator pause; speeding up on a return or resume), and an offset e added to the task's
+    q_d — the admittance state while COMPLIANT, or an e₀ fading out with the ramp's s on a
+    return (module docstring). STOPPED holds q_c and stops the clock at once.
     """
 
     def __init__(self, config: ReactionConfig, dof: int, period_s: float) -> None:
@@ -75,19 +77,23 @@ class ReactionModes:
         self.period_s = float(period_s)
         self.mode = Reaction.NOMINAL
         self.task_t = -self.period_s
-        """The task's own clock [s] (0 at the first cycle): stops while STOPPED/COMPLIANT."""
+        """The task's own clock [s] (0 at the first cycle)."""
         self.rate = 1.0
-        """The task clock's rate r: 1 running, 0 paused by the operator."""
+        """The task clock's rate r: 1 running, 0 waiting (contact, STOPPED, paused)."""
         self.paused = False
         self.q_r = np.zeros(dof)
         self.dq_r = np.zeros(dof)
         self.ddq_r = np.zeros(dof)
-        self._offset = np.zeros(dof)  # e = q_r − q_d (COMPLIANT) or e₀ of a ramp
+        self._offset = np.zeros(dof)  # e = q_r − q_d: admittance state, or e₀ of a return
         self._offset_rate = np.zeros(dof)
+        self._fading = False  # e₀ fades out with the ramp (a return)
         self._hold = np.zeros(dof)  # q_c of STOPPED
         self._ramp: tuple[float, float, float] | None = None  # (τ ∈ [0, 1], r₀, r₁)
         self._free_cycles = 0
         self._release_cycles = max(1, round(config.release_s / period_s))
+        self._upgrade_cycles = round(config.collision_upgrade_s / period_s)
+        self._compliant_cycles = 0  # cycles since the contact episode began
+        self._in_contact_episode = False  # COMPLIANT, or returning from it
         k_ratio = config.admittance_kp / config.admittance_kd
         self._adm_decay = 1.0 / (1.0 + period_s * k_ratio)  # implicit Euler of ė = −(K_p/K_d) e
         self._adm_gain = period_s / config.admittance_kd
@@ -101,27 +107,47 @@ class ReactionModes:
     def on_decision(self, decision: int, q: np.ndarray) -> Reaction:
         """The CDI's κ* of this cycle → the mode (call before ``reference``)."""
         cfg = self.config
+        if self._in_contact_episode:
+            self._compliant_cycles += 1
+        if decision == COLLISION and cfg.collision == "stop" and not self._may_stop():
+            decision = CONTACT  # late in a contact episode: yield (module docstring)
         if decision == COLLISION and cfg.collision == "stop":
             if self.mode is not Reaction.STOPPED:
                 self.mode = Reaction.STOPPED
+                self._in_contact_episode = False
                 self._hold[:] = q
                 self._ramp = None
+                self.rate = 0.0
             return self.mode
         if self.mode is Reaction.STOPPED:
             return self.mode  # latched until reset()
         if decision == CONTACT and cfg.contact == "compliant":
             self._free_cycles = 0
             if self.mode is not Reaction.COMPLIANT:
+                if not self._in_contact_episode:
+                    self._compliant_cycles = 0
+                self._in_contact_episode = True
                 self.mode = Reaction.COMPLIANT
-                # The admittance starts from the reference the controller has now (no jump).
+                # The admittance starts from the reference the controller has now, and the
+                # task slows down smoothly: no step in q̇_r that would itself look like an
+                # impact to the observer and the CDI.
                 np.subtract(self.q_r, self._bound().q_d, out=self._offset)
-                self._ramp = None
+                self._fading = False
+                self._start_ramp(0.0)
             return self.mode
         if self.mode is Reaction.COMPLIANT:
             self._free_cycles += 1
             if self._free_cycles >= self._release_cycles:
                 self._begin_return()
         return self.mode
+
+    def _may_stop(self) -> bool:
+        """A collision decision stops the arm, except late in a contact episode (COMPLIANT
+        and the return after it): an event is identified by its first decisions, and an
+        accidental collision is over within ``collision_upgrade_s`` of its onset (< 200 ms,
+        SPEC §3). Later collision decisions — a contact's release, a quick change of the
+        push — make the arm yield (COMPLIANT) instead of stopping it against the person."""
+        return not self._in_contact_episode or self._compliant_cycles < self._upgrade_cycles
 
     def reset(self) -> bool:
         """Operator reset of a latched STOPPED: return to the task; False if not STOPPED."""
@@ -137,6 +163,7 @@ class ReactionModes:
         task.sample(max(self.task_t, 0.0))
         self.q_r[:] = q
         np.subtract(q, task.q_d, out=self._offset)
+        self.rate = 0.0
         self._begin_return()
 
     def pause(self) -> bool:
@@ -152,21 +179,21 @@ class ReactionModes:
         if not self.paused:
             return False
         self.paused = False
-        self._start_ramp(1.0)
+        if self.mode is Reaction.NOMINAL:
+            self._start_ramp(1.0)
         return True
 
     def _begin_return(self) -> None:
+        """Back to NOMINAL: the offset fades and the clock speeds up, both over return_s."""
         self.mode = Reaction.NOMINAL
         self._free_cycles = 0
-        self.rate = 0.0
         self._ramp = None
-        self._start_ramp(0.0 if self.paused else 1.0, keep_offset=True)
+        self._fading = True
+        self._start_ramp(0.0 if self.paused else 1.0)
 
-    def _start_ramp(self, rate_to: float, *, keep_offset: bool = False) -> None:
-        if not keep_offset and self._ramp is not None:
+    def _start_ramp(self, rate_to: float) -> None:
+        if self._fading and self._ramp is not None:
             self._offset *= 1.0 - min_jerk(self._ramp[0])[0]  # what is left of e₀ now
-        elif not keep_offset:
-            self._offset[:] = 0.0
         self._ramp = (0.0, self.rate, rate_to)
 
     def _bound(self) -> TaskReference:
@@ -183,20 +210,48 @@ class ReactionModes:
             self.q_r[:] = self._hold
             self.dq_r[:] = 0.0
             self.ddq_r[:] = 0.0
-        elif self.mode is Reaction.COMPLIANT:
-            task.sample(self.task_t)  # the task waits: q_d held
-            self._admittance(task, tau_ext_hat)
-        elif self._ramp is None:
-            self.task_t += self.rate * self.period_s
-            task.sample(self.task_t)
-            np.copyto(self.q_r, task.q_d)
-            np.multiply(task.dq_d, self.rate, out=self.dq_r)
-            np.multiply(task.ddq_d, self.rate * self.rate, out=self.ddq_r)
-        else:
-            self._ramp_step(task)
+            return
+        s, ds, dds, drate = self._clock_step()
+        task.sample(self.task_t)
+        rate = self.rate
+        np.copyto(self.q_r, task.q_d)
+        np.multiply(task.dq_d, rate, out=self.dq_r)
+        np.multiply(task.ddq_d, rate * rate, out=self.ddq_r)
+        if drate:
+            self.ddq_r += drate * task.dq_d
+        if self.mode is Reaction.COMPLIANT:
+            self._admittance(tau_ext_hat)
+        elif self._fading:
+            e0 = self._offset
+            self.q_r += (1.0 - s) * e0
+            self.dq_r -= ds * e0
+            self.ddq_r -= dds * e0
+            if self._ramp is None:  # the return is complete
+                self._fading = False
+                self._in_contact_episode = False
+                e0[:] = 0.0
 
-    def _admittance(self, task: TaskReference, tau_ext_hat: np.ndarray) -> None:
-        """(3.50) around the held q_d: e⁺ = (e + T/K_d τ̂_d) / (1 + T K_p/K_d) (implicit)."""
+    def _clock_step(self) -> tuple[float, float, float, float]:
+        """Advance the task clock by r T; returns the ramp's s, ṡ, s̈ [1, 1/s, 1/s²] and ṙ."""
+        T = self.period_s
+        if self._ramp is None:
+            self.task_t += self.rate * T
+            return 1.0, 0.0, 0.0, 0.0
+        duration = self.config.return_s
+        tau, r0, r1 = self._ramp
+        tau = min(1.0, tau + T / duration)
+        s, ds, dds = min_jerk(tau)
+        ds /= duration  # d/dt
+        dds /= duration * duration
+        self.rate = r0 + (r1 - r0) * s
+        self.task_t += self.rate * T
+        self._ramp = None if tau >= 1.0 else (tau, r0, r1)
+        if self._ramp is None:
+            self.rate = r1
+        return s, ds, dds, (r1 - r0) * ds
+
+    def _admittance(self, tau_ext_hat: np.ndarray) -> None:
+        """(3.50) on the offset: e⁺ = (e + T/K_d τ̂_d) / (1 + T K_p/K_d) (implicit Euler)."""
         e, de = self._offset, self._offset_rate
         np.multiply(tau_ext_hat, self._adm_gain, out=de)
         de += e
@@ -204,38 +259,11 @@ class ReactionModes:
         de -= e  # the change of e over this cycle
         e += de
         de /= self.period_s
-        np.add(task.q_d, e, out=self.q_r)
-        self.dq_r[:] = de
-        np.multiply(de, -self.config.admittance_kp / self.config.admittance_kd, out=self.ddq_r)
-
-    def _ramp_step(self, task: TaskReference) -> None:
-        assert self._ramp is not None
-        T, duration = self.period_s, self.config.return_s
-        tau, r0, r1 = self._ramp
-        tau = min(1.0, tau + T / duration)
-        s, ds, dds = min_jerk(tau)
-        ds /= duration  # d/dt
-        dds /= duration * duration
-        self.rate = r0 + (r1 - r0) * s
-        drate = (r1 - r0) * ds
-        self.task_t += self.rate * T
-        task.sample(self.task_t)
-        e0 = self._offset
-        np.multiply(e0, 1.0 - s, out=self.q_r)
-        self.q_r += task.q_d
-        np.multiply(task.dq_d, self.rate, out=self.dq_r)
-        self.dq_r -= ds * e0
-        np.multiply(task.ddq_d, self.rate * self.rate, out=self.ddq_r)
-        self.ddq_r += drate * task.dq_d
-        self.ddq_r -= dds * e0
-        if tau >= 1.0:
-            self._ramp = None
-            self.rate = r1
-            e0[:] = 0.0
-        else:
-            self._ramp = (tau, r0, r1)
+        self.q_r += e
+        self.dq_r += de
+        self.ddq_r -= (self.config.admittance_kp / self.config.admittance_kd) * de
 
     @property
     def returning(self) -> bool:
-        """A ramp (return, pause or resume) is under way."""
+        """A ramp (return, pause or resume, slowing for a contact) is under way."""
         return self._ramp is not None

@@ -100,6 +100,7 @@ class Daemon:
         self.controller = make_controller(config, self.model)
         self.shaper = make_reference_shaper(config, self.model)  # SPEC §4: q_d → q_r
         self.reaction = ReactionModes(config.reaction, n, config.period_s)
+        self._gamma: np.ndarray | None = getattr(self.controller, "gamma", None)  # ST's γ
         self.cdi: CdiRuntime | None = load_cdi(config)
         # The observer converges within ~0.08 s from x̂(0) (README, observer): its transient
         # would look like an interaction, so the CDI window starts filling after it.
@@ -396,6 +397,8 @@ class Daemon:
         data["dq_r"][row] = self.shaper.dq_r
         data["tau_c"][row] = applied
         data["tau_ext_hat"][row] = self.estimator.tau_ext_hat
+        if self._gamma is not None:
+            data["gamma"][row] = self._gamma
         data["mode"][row] = int(self.mode)
         cdi = self.cdi
         if cdi is not None:

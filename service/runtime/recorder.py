@@ -9,8 +9,9 @@ from __future__ import annotations
 
 import numpy as np
 
-SIGNALS_N = ("q", "dq_hat", "q_d", "q_r", "dq_r", "tau_c", "tau_ext_hat")
-"""Per-joint signals recorded each cycle, shape (cycles, n)."""
+SIGNALS_N = ("q", "dq_hat", "q_d", "q_r", "dq_r", "tau_c", "tau_ext_hat", "gamma")
+"""Per-joint signals recorded each cycle, shape (cycles, n); ``gamma`` is the super-twisting
+controller's adaptive gain γ (zeros for other controllers)."""
 SIGNALS_1 = (
     "t",
     "mode",
