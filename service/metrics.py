@@ -122,6 +122,7 @@ def observer_metrics(
 
 
 CDI_FREE = 2  # diagnosis.FREE
+CDI_ACTING_MODES = (1, 2)  # runtime.daemon.Mode NOMINAL, COMPLIANT: decisions act
 CDI_CLASSES = ("collision", "contact", "free")
 CDI_AFTER_S = 0.3
 """After an event ends its window (l = 300 ms) still holds it: decisions then are not false
@@ -133,15 +134,17 @@ def cdi_metrics(
     decision: np.ndarray,
     events: list[dict[str, Any]],
     period_s: float,
+    acting: np.ndarray | None = None,
 ) -> dict[str, Any]:
     """metrics.json "cdi": each ground-truth event's first non-free decision (DESIGN.md: correct
     when it has the event's class and comes before the event ends), delays, false alarms.
 
     t (rows,) [s], decision (rows,) class codes per cycle; events [{kind, onset_s, end_s}]. A
     false alarm is the start of a run of non-free decisions outside every event's
-    [onset, end + CDI_AFTER_S]; ``free_minutes`` is the time outside those intervals.
+    [onset, end + CDI_AFTER_S] in the rows where decisions act (``acting``, default all: the
+    daemon ignores them while STOPPED, FAULT or ENABLING); ``free_minutes`` is that time.
     """
-    busy = np.zeros(t.shape, dtype=bool)
+    busy = np.zeros(t.shape, dtype=bool) if acting is None else ~acting
     out_events = []
     for event in events:
         onset, end = float(event["onset_s"]), float(event["end_s"])
@@ -239,7 +242,11 @@ def compute_metrics(
             **control_metrics(config, telemetry, truth, model),
         },
         "cdi": cdi_metrics(
-            t, telemetry["cdi_decision"][i_d], list(truth.get("events", [])), period
+            t,
+            telemetry["cdi_decision"][i_d],
+            list(truth.get("events", [])),
+            period,
+            acting=np.isin(telemetry["mode"][i_d], CDI_ACTING_MODES),
         ),
         "reaction": {"mode_changes": mode_changes},
         "faults": [

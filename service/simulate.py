@@ -11,7 +11,9 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
+import json
 import os
+import secrets
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -42,6 +44,45 @@ class SimResult:
     truth: dict[str, Any]
     wall_s: float
     files: list[Path]
+
+
+class ScriptedOperator:
+    """A scenario's operator commands, sent as an operator would send them over Zenoh: signed
+    (HMAC, timestamp, nonce) with a secret made for this run and verified by the daemon's
+    ``CommandVerifier`` before they act; the verdict goes into the events."""
+
+    def __init__(self, config: DaemonConfig) -> None:
+        from safehrc.telemetry.auth import CommandVerifier
+        from safehrc.telemetry.session import key_prefix
+
+        self.prefix = key_prefix(config)
+        self.secret = secrets.token_bytes(32)
+        commands = config.telemetry.commands
+        self.verifier = CommandVerifier(
+            self.secret,
+            self.prefix,
+            max_skew_s=commands.max_skew_s,
+            nonce_capacity=commands.nonce_cache,
+        )
+
+    def send(self, daemon: Daemon, name: str) -> bool:
+        from safehrc.telemetry.auth import sign_command
+
+        envelope = sign_command(self.secret, self.prefix, name)
+        verdict = self.verifier.verify(name, json.dumps(envelope).encode())
+        daemon.events.append(
+            {
+                "kind": "command",
+                "t_s": round(daemon.t, 6),
+                "command": name,
+                "accepted": verdict.accepted,
+                "reason": verdict.reason,
+                "authenticated": "hmac-sha256",
+            }
+        )
+        if verdict.accepted and name == "reset":
+            return daemon.operator_reset()
+        return False
 
 
 def sim_config(
@@ -108,13 +149,14 @@ def run_simulation(
         plant.pump()  # frames the setup left behind, before the first SYNC
         # Cycle k (1-based) handles the encoders latched at t = (k − 1) T.
         operator = {round(c.at_s / period) + 1: c.command for c in scenario.operator}
+        channel = ScriptedOperator(cfg)
         daemon.activate()
         loop0 = time.perf_counter()
         for k in range(1, cycles + 1):
             daemon.step()
             command = operator.get(k)
-            if command == "reset":
-                daemon.operator_reset()
+            if command is not None:
+                channel.send(daemon, command)
             if progress is not None and (k % 100 == 0 or k == cycles):
                 progress(k, cycles)
         loop_wall = time.perf_counter() - loop0
