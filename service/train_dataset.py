@@ -179,6 +179,8 @@ def build_dataset(
 ) -> dict[str, np.ndarray]:
     """The data set's arrays (module docstring; CDI contract), ``meta`` included."""
     wall0 = time.perf_counter()
+    source = config.source or ""
+    config_sha256 = _sha256(source)  # now: the file the runs use (it may change meanwhile)
     plans = plan_runs(config, seed, runs, run_s, rate_per_min, collision_share, TRAIN_STREAM)
     jobs = max(1, min(jobs, len(plans)))
     tasks = [(config, plan, seed, free_stride_ms) for plan in plans]
@@ -197,7 +199,6 @@ def build_dataset(
     arrays = _concatenate(parts, config.dof)
     arrays["split"] = split_groups(arrays["label"], arrays["group"], seed)
     counts = _counts(arrays)
-    source = config.source or ""
     meta = {
         "version": 1,
         "classes": _classes(),
@@ -205,7 +206,8 @@ def build_dataset(
         "period_s": config.period_s,
         "joints": [j.name for j in config.joints],
         "config": source,
-        "config_sha256": _sha256(source),
+        "config_sha256": config_sha256,
+        "controller": dataclasses.asdict(config.controller),
         "seed": seed,
         "biases_ms": list(BIASES_MS),
         "margin_ms": MARGIN_MS,
@@ -422,7 +424,8 @@ def plan_scenario(plan: RunPlan, dof: int, name: str = "cdi-train") -> Scenario:
 
 def passive_config(config: DaemonConfig) -> DaemonConfig:
     """The config for data runs: reactions report only (the arm keeps its task), the CDI
-    runtime off where the config has a switch for it."""
+    runtime, telemetry and the watched-files check off (the windows must not depend on who
+    edits what while a long build runs)."""
     changes: dict[str, Any] = {}
     reaction = getattr(config, "reaction", None)
     if reaction is not None and dataclasses.is_dataclass(reaction):
@@ -436,6 +439,13 @@ def passive_config(config: DaemonConfig) -> DaemonConfig:
         and "enabled" in {f.name for f in dataclasses.fields(cdi)}
     ):
         changes["cdi"] = dataclasses.replace(cdi, enabled=False)  # type: ignore[type-var]
+    supervisor = getattr(config, "supervisor", None)
+    if (
+        supervisor is not None
+        and dataclasses.is_dataclass(supervisor)
+        and "watch_files" in {f.name for f in dataclasses.fields(supervisor)}
+    ):  # an edit of the config file must not fault a data run
+        changes["supervisor"] = dataclasses.replace(supervisor, watch_files=False)  # type: ignore[type-var]
     telemetry = getattr(config, "telemetry", None)
     if telemetry is not None and dataclasses.is_dataclass(telemetry):
         changes["telemetry"] = dataclasses.replace(telemetry, enabled=False)  # type: ignore[type-var]

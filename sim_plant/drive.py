@@ -235,6 +235,7 @@ class SimulatedDrive:
         self._nmt = NmtState.BOOTUP
         self._state = State402.NOT_READY_TO_SWITCH_ON
         self._prev_controlword = 0
+        self._controlword_stale = False  # see _leave_operational
         self._torque_nm = 0.0
         self._position_counts = 0
         self._sync_count = 0
@@ -361,8 +362,13 @@ class SimulatedDrive:
         return frames
 
     def _leave_operational(self) -> list[Frame]:
-        """Abort connection option code 0x6007 (CiA 402-2 §6.3.1) when the PDO link goes."""
+        """Abort connection option code 0x6007 (CiA 402-2 §6.3.1) when the PDO link goes.
+
+        The last controlword stays in 0x6040, but it is the master's command from before the
+        link went: the state machine ignores it until a new one is written (an ENABLE
+        OPERATION still stored would otherwise undo the quick stop at the next SYNC)."""
         self._rpdo_buffer.clear()
+        self._controlword_stale = True
         if self._state is not State402.OPERATION_ENABLED:
             return []
         option = int(self._store.get((0x6007, 0), 0))
@@ -530,6 +536,7 @@ class SimulatedDrive:
         if key == (0x6060, 0):
             self._mirror_mode()
         elif key == (0x6040, 0):
+            self._controlword_stale = False
             frames = self._apply_controlword()
         elif key == (0x1017, 0):
             self._heartbeat_us = 0
@@ -675,6 +682,8 @@ class SimulatedDrive:
                 continue
             self._store[key] = value
             controlword_written = controlword_written or key == (0x6040, 0)
+        if controlword_written:
+            self._controlword_stale = False
         if immediate and controlword_written:
             return self._apply_controlword()
         return []
@@ -701,6 +710,8 @@ class SimulatedDrive:
             self._store[(0x6041, 0)] = cia402.encode_statusword(self._state, self._sw_extra)
 
     def _apply_controlword(self) -> list[Frame]:
+        if self._controlword_stale:
+            return []  # superseded by the drive's own reaction: wait for a new command
         controlword = int(self._store.get((0x6040, 0), 0))
         previous = self._prev_controlword
         self._prev_controlword = controlword
