@@ -40,12 +40,15 @@ supervisor: {tpdo_hold_cycles: 3, overrun_limit: 20}
 cdi:                                              # SPEC §3: trained by `safehrc train` (README)
   enabled: true
   model: config/cdi_model.npz
-  rule: bayes                                     # posterior over the last s predictions (4.6)
-  s: 5
+  rule: vote                                      # Algorithm 1 over the last s predictions;
+  s: 10                                           # bayes = the posterior (4.6): more false
+  collision_votes: 8                              # alarms and missed collisions on held-out
+  contact_votes: 4                                # replays (README, CDI)
+  gate: true                                      # classify only above free motion's τ̂_d level
 reaction:                                         # SPEC §3 reaction modes (control/reaction.py)
   collision: stop                                 # hold the position at detection until a reset
   contact: compliant                              # admittance (3.50), K_p = K_d = 50
   admittance_kp: 50
   admittance_kd: 50
-  release_s: 0.3
+  release_s: 0.5                                  # free this long: the contact is over
   return_s: 1.0

@@ -356,6 +356,11 @@ class CdiConfig:
     min_confidence: float = param(
         0.0, ge=0, le=1, doc="bayes: a collision/contact below this posterior stays free"
     )
+    gate: bool = param(
+        True,
+        doc="classify only windows whose recent |τ̂_d| peak exceeds free motion's level (the "
+        "model file's gate); below it the prediction is free",
+    )
 
 
 # ---------------------------------------------------------------- telemetry (Zenoh)

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import yaml
 
-from safehrc.config import PROJECT_ROOT, load_config
+from safehrc.config import PROJECT_ROOT, CdiConfig, load_config
 from safehrc.diagnosis import FREE
 from safehrc.diagnosis.classifier import read_npz, write_npz
 from safehrc.diagnosis.diagnoser import OnlineDiagnoser
@@ -58,7 +58,7 @@ def _stream(seed: int, n: int = 3, length: int = 3000) -> np.ndarray:
 
 
 def test_runtime_equals_batch_pipeline(model_file: Path) -> None:
-    cdi = CdiRuntime.load(model_file, 3, 0.001)
+    cdi = CdiRuntime.load(model_file, 3, 0.001, CdiConfig(gate=False))
     names = cdi.meta["features"]
     tau = _stream(5)
     L = cdi.features.window
@@ -166,3 +166,30 @@ def test_shipped_model_loads_for_planar3() -> None:
 def test_bench_runs(model_file: Path) -> None:
     figures = bench_cdi_compute(model_file, cycles=300)
     assert figures["update"]["p50_us"] > 0 and sum(figures["decisions"].values()) == 300
+
+
+def test_the_detection_gate_frees_exactly_the_quiet_windows(model_file: Path) -> None:
+    """With the gate, a cycle is classified as without it when some joint's |τ̂_d| peak over
+    the gate's last samples exceeds its level, and is free otherwise."""
+    gated = CdiRuntime.load(model_file, 3, 0.001)
+    plain = CdiRuntime.load(model_file, 3, 0.001, CdiConfig(gate=False))
+    gate = gated.meta["gate"]
+    level = np.asarray(gate["level_nm"])
+    width = round(gate["window_ms"])
+    assert level.shape == (3,) and np.all(level > 0)
+    tau = _stream(5)
+    L = gated.features.window
+    quiet = loud = 0
+    for i, x in enumerate(tau):
+        gated.update(x)
+        plain.update(x)
+        if i < L - 1:
+            continue
+        peak = np.abs(tau[i - width + 1 : i + 1]).max(axis=0)
+        if np.any(peak > level):
+            loud += 1
+            assert gated.prediction == plain.prediction and not gated.gated
+        else:
+            quiet += 1
+            assert gated.prediction == FREE and gated.gated
+    assert quiet > 100 and loud > 100  # both cases were exercised

@@ -42,6 +42,7 @@ class CdiRuntime:
         forward: ForwardPass,
         diagnoser: OnlineDiagnoser,
         features: IncrementalFeatures,
+        use_gate: bool = True,
     ) -> None:
         self.meta = meta
         self.forward = forward
@@ -53,6 +54,14 @@ class CdiRuntime:
         """p(r | window) of this cycle (a preallocated array, overwritten every cycle)."""
         self.invalid_input = False
         """True if τ̂_d was not finite this cycle (the prediction is then FREE)."""
+        gate = meta.get("gate") if use_gate else None
+        width = round(gate["window_ms"] * 1e-3 / float(meta["period_s"])) if gate else 0
+        self._gate_width = min(width, features.window)
+        self._gate_level = np.asarray(gate["level_nm"], dtype=np.float64) if gate else None
+        self._gate_abs = np.zeros((features.n_joints, max(1, self._gate_width)))
+        self._gate_peak = np.zeros(features.n_joints)
+        self.gated = False
+        """True if this cycle's window was below the detection gate (prediction FREE)."""
 
     # ---------------------------------------------------------------- construction
     @classmethod
@@ -97,7 +106,8 @@ class CdiRuntime:
             contact_votes=votes[1],
             min_confidence=min_confidence,
         )
-        return cls(meta, forward, diagnoser, features)
+        use_gate = config.gate if config is not None else True
+        return cls(meta, forward, diagnoser, features, use_gate)
 
     # ---------------------------------------------------------------- the cycle
     def update(self, tau_ext_hat: NDArray[np.floating]) -> int:
@@ -106,7 +116,14 @@ class CdiRuntime:
         feats.push(tau_ext_hat)
         prediction = FREE
         self.invalid_input = False
-        if feats.full:
+        self.gated = False
+        if feats.full and self._gate_level is not None:
+            # detection gate: below free motion's level on every joint, nothing to identify
+            recent = feats.window_view()[:, -self._gate_width :]
+            np.abs(recent, out=self._gate_abs)
+            np.max(self._gate_abs, axis=1, out=self._gate_peak)
+            self.gated = bool(np.all(self._gate_peak <= self._gate_level))  # NaN: not quiet
+        if feats.full and not self.gated:
             p = self.forward.proba(feats.compute())
             self.proba = p
             p0, p1, p2 = float(p[0]), float(p[1]), float(p[2])

@@ -568,6 +568,7 @@ def _fit(args: argparse.Namespace, log: Any) -> dict[str, Any]:
             "measured_on": f"out-of-fold predictions ({LIKELIHOOD_FOLDS} folds by group) on the "
             "training split's b-windows and free windows; Laplace α = 1",
         },
+        "gate": detection_gate(ds, period_s),
         "cv_accuracy": cv_score,
         "test_accuracy": float(np.trace(test_conf) / test_conf.sum()),
         "dataset_sha256": ds.sha256,
@@ -611,6 +612,29 @@ def _fit(args: argparse.Namespace, log: Any) -> dict[str, Any]:
         },
         "model_file": {"path": args.out, "bytes": Path(args.out).stat().st_size},
         "trained_by": _trained_by(args),
+    }
+
+
+GATE_WINDOW_MS = 20
+GATE_QUANTILE = 0.999
+
+
+def detection_gate(ds: Dataset, period_s: float) -> dict[str, Any]:
+    """The detection gate of the runtime (``runtime.CdiRuntime``): per joint, the
+    ``GATE_QUANTILE`` quantile over the training split's free windows of max |τ̂_d| over their
+    last ``GATE_WINDOW_MS`` — the level that free motion (model error, friction, fast moves)
+    reaches on τ̂_d. A cycle is classified only when some joint's recent peak exceeds it; below
+    it the prediction is free, as a threshold detector would say (measured on held-out
+    replays: false alarms 254 → 0 at equal event accuracy, README "CDI")."""
+    width = max(1, round(GATE_WINDOW_MS * 1e-3 / period_s))
+    free = (ds.label == FREE) & (ds.split == 0)
+    peaks = np.abs(ds.windows[free][:, -width:, :]).max(axis=1)
+    level = np.quantile(peaks.astype(np.float64), GATE_QUANTILE, axis=0)
+    return {
+        "window_ms": GATE_WINDOW_MS,
+        "level_nm": [round(float(v), 6) for v in level],
+        "quantile": GATE_QUANTILE,
+        "measured_on": f"{int(free.sum())} free training windows",
     }
 
 
