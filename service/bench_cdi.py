@@ -16,8 +16,9 @@ run holds many events. Figures (SPEC §3 / issue 4 goals):
   collaborative arms do it: Franka's contact/collision torque thresholds, KUKA's collision
   detection levels). Per cycle: collision if some |r_j| exceeds its collision level; contact
   if some |r_j| exceeded its contact level for a dwell time without a collision; free
-  otherwise. Levels are the free-motion peak of |r_j| times factors, and factors and dwell are
-  tuned for event accuracy on *tuning* runs (their own seeds), never on the held-out ones.
+  otherwise. Levels are free motion's q99.9 of |r_j| (after the observers' start-up) times
+  factors, and factors and dwell are tuned for event accuracy on *tuning* runs (their own
+  seeds), never on the held-out ones.
   The residual is replayed from each run's encoders and torques (``bench_observer.replay``),
   exactly what a momentum observer in the daemon would have computed.
 """
@@ -74,12 +75,20 @@ def threshold_decisions(
     return out
 
 
-def free_peak(r: np.ndarray, t: np.ndarray, events: Sequence[dict[str, Any]]) -> np.ndarray:
-    """max |r_j| over the free rows (outside every [onset, end + CDI_AFTER_S]), per joint."""
-    free = np.ones(len(t), dtype=bool)
+FREE_LEVEL_QUANTILE = 0.999
+SETTLED_S = 1.0
+"""Rows before this are the observers' start-up (no event is drawn before 1.5 s)."""
+
+
+def free_level(r: np.ndarray, t: np.ndarray, events: Sequence[dict[str, Any]]) -> np.ndarray:
+    """The ``FREE_LEVEL_QUANTILE`` quantile of |r_j| over the free rows after start-up
+    (outside every [onset, end + CDI_AFTER_S]), per joint — what free motion reaches."""
+    free = t >= SETTLED_S
     for e in events:
         free &= ~((t >= e["onset_s"]) & (t <= e["end_s"] + CDI_AFTER_S))
-    return np.abs(r[free]).max(axis=0) if free.any() else np.zeros(r.shape[1])
+    if not free.any():
+        return np.zeros(r.shape[1])
+    return np.quantile(np.abs(r[free]), FREE_LEVEL_QUANTILE, axis=0)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -101,7 +110,7 @@ class Baseline:
 
 def tune_baseline(runs: Sequence[dict[str, Any]], period_s: float) -> tuple[Baseline, float]:
     """The grid's best factors and dwell for event accuracy on ``runs`` (ties: fewer alarms)."""
-    peak = np.max([free_peak(r["residual"], r["t"], r["events"]) for r in runs], axis=0)
+    peak = np.max([free_level(r["residual"], r["t"], r["events"]) for r in runs], axis=0)
     best: tuple[float, int, Baseline] | None = None
     for fc, fk, dwell in itertools.product(CONTACT_FACTORS, COLLISION_FACTORS, DWELL_MS):
         if fk <= fc:
@@ -341,8 +350,8 @@ def evaluate_goals(figures: dict[str, Any]) -> list[dict[str, Any]]:
         ("≤ 1 false alarm / 10 min", rate is not None and rate <= 1.0, rate),
         (
             "CDI compute p99 ≤ 60 µs",
-            figures["compute_us"].get("p99", 1e9) <= 60.0,
-            figures["compute_us"].get("p99"),
+            figures["compute_us"]["update"]["p99_us"] <= 60.0,
+            figures["compute_us"]["update"]["p99_us"],
         ),
         (
             "better than the threshold baseline",
@@ -368,7 +377,9 @@ def print_table(figures: dict[str, Any], log: Callable[[str], None]) -> None:
             f"{c['correct']:>4}/{c['events']:<3} {k['correct']:>4}/{k['events']:<3} "
             f"{_fmt(h['delay_ms_median']):>7} {_fmt(h['delay_ms_p95']):>7} {_fmt(rate):>9}"
         )
-    log(f"CDI compute per cycle: {figures['compute_us']}")
+    up = figures["compute_us"]["update"]
+    log(f"CDI compute per cycle (features + forward + diagnoser): p50 {up['p50_us']:.1f} µs, "
+        f"p99 {up['p99_us']:.1f} µs ({figures['compute_us']['policy']})")  # fmt: skip
     for g in figures["goals"]:
         log(f"  [{'met' if g['met'] else 'NOT met'}] {g['goal']}: {g['value']}")
 

@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from safehrc.bench import two_process_run
+from safehrc.bench_cdi import report_only
 from safehrc.config import PROJECT_ROOT, load_config
 from safehrc.control.trajectory import Trajectory
 from tests.transport import netns_unavailable_reason, skip_or_fail
@@ -35,7 +36,9 @@ def test_plant_and_daemon_processes_track_in_realtime(tmp_path):
         supervisor=dataclasses.replace(config.supervisor, tpdo_hold_cycles=200, overrun_limit=5000),
         realtime=dataclasses.replace(config.realtime, lock_memory=False),
     )
-    summary = two_process_run(config, SECONDS, tmp_path, print)
+    # the CDI runs (its cost is in the loop) but only reports: a false alarm on a loaded
+    # machine would stop the arm, and this test is about tracking over the transport
+    summary = two_process_run(report_only(config), SECONDS, tmp_path, print)
     print(
         json.dumps(
             {

@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 
 from safehrc.bench import MULTICAST_GROUP, config_to_yaml
+from safehrc.bench_cdi import report_only
 from safehrc.config import PROJECT_ROOT, load_config
 from tests.transport import netns, netns_unavailable_reason, run_in_netns, skip_or_fail
 
@@ -38,6 +39,7 @@ def _config_file(tmp_path: Path, **supervisor: int) -> Path:
         realtime=dataclasses.replace(config.realtime, lock_memory=False),
         telemetry=dataclasses.replace(config.telemetry, enabled=False),
     )
+    config = report_only(config)  # CDI reports only: the faults here are the process's
     path = tmp_path / "config.yaml"
     path.write_text(config_to_yaml(config))
     return path

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from safehrc.bench_cdi import report_only
 from safehrc.config import PROJECT_ROOT, DaemonConfig, load_config
 from safehrc.drivers.bus import open_buses
 from safehrc.runtime.clock import LockstepClock
@@ -271,8 +272,10 @@ def test_commands_are_authenticated_and_a_valid_reset_brings_the_arm_back(secret
 
 def test_pause_holds_the_reference_and_resume_continues_it(secret_file):
     port = free_port()
+    # reactions report only: this is about the task clock, not about what the CDI decides
+    config = report_only(telemetry_config(port, secret_file))
     with (
-        lockstep_daemon(telemetry_config(port, secret_file), scenario()) as daemon,
+        lockstep_daemon(config, scenario()) as daemon,
         TelemetryService(daemon.config, log=lambda m: None) as service,
     ):
         service.attach(daemon)
