@@ -139,5 +139,7 @@ def test_sigterm_ramps_to_zero_disables_the_drives_and_exits_0(tmp_path: Path) -
     assert all(d["state"] != "OPERATION ENABLED" for d in summary["drives"]), summary["drives"]
     truth = np.load(tmp_path / "truth.npz")
     tau = truth["tau_applied"]
-    assert np.abs(tau[-100:]).max() == 0.0  # the plant's last 100 ms: no torque applied
+    # the plant's last SYNCs are the daemon's stop: a ramp (50 ms) to zero, then 20 cycles of
+    # disabling with no torque applied
+    assert np.abs(tau[-15:]).max() == 0.0
     print(f"SIGTERM → exit in {stopped_in:.2f} s")
