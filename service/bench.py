@@ -32,6 +32,9 @@ from safehrc.errors import SafehrcError
 from safehrc.runtime.stats import Histogram
 
 BENCH_HOLD_CYCLES = 50
+BENCH_OVERRUN_LIMIT = 1000
+"""The loop benchmarks measure the NOMINAL loop: budgets wide enough that a stall of the shared
+machine does not end the measurement in FAULT (faults are still listed)."""
 MULTICAST_GROUP = "239.74.163.2"  # python-can's default IPv4 group, only ever inside a netns
 BENCH_SCENARIO = PROJECT_ROOT / "config/scenarios/thesis-observer-sin-nodist.yaml"
 LOCKSTEP_SCENARIO = PROJECT_ROOT / "config/scenarios/thesis-observer-sin.yaml"
@@ -222,8 +225,10 @@ def bench_loop(
     # a faulted loop. The benchmark measures the NOMINAL loop, so it widens the budget (and
     # still lists any fault).
     hold = max(config.supervisor.tpdo_hold_cycles, BENCH_HOLD_CYCLES)
-    supervisor = dataclasses.replace(config.supervisor, tpdo_hold_cycles=hold)
+    streak = max(config.supervisor.overrun_limit, BENCH_OVERRUN_LIMIT)
+    supervisor = dataclasses.replace(config.supervisor, tpdo_hold_cycles=hold, overrun_limit=streak)
     figures["tpdo_hold_cycles"] = hold
+    figures["overrun_limit"] = streak
     with tempfile.TemporaryDirectory(prefix="safehrc-bench-") as tmp:
         bench_config = dataclasses.replace(config, supervisor=supervisor)
         summary = two_process_run(bench_config, seconds, Path(tmp), log)
@@ -308,8 +313,12 @@ def bench_soak(
 
     figures: dict[str, Any] = {"machine": machine_info(), "seconds": seconds}
     hold = max(config.supervisor.tpdo_hold_cycles, BENCH_HOLD_CYCLES)  # as bench loop
+    streak = max(config.supervisor.overrun_limit, BENCH_OVERRUN_LIMIT)
     bench_config = dataclasses.replace(
-        config, supervisor=dataclasses.replace(config.supervisor, tpdo_hold_cycles=hold)
+        config,
+        supervisor=dataclasses.replace(
+            config.supervisor, tpdo_hold_cycles=hold, overrun_limit=streak
+        ),
     )
     with tempfile.TemporaryDirectory(prefix="safehrc-soak-") as tmp:
         summary = two_process_run(bench_config, seconds, Path(tmp), log)
