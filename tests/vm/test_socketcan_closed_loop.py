@@ -67,10 +67,13 @@ def test_realtime_smoke_with_kernel_bcm_sync():
         ),
         supervisor=dataclasses.replace(CONFIG.supervisor, tpdo_hold_cycles=10, overrun_limit=20),
         drives=dataclasses.replace(CONFIG.drives, enable_timeout_s=3.0),
-        # gains for a 50 ms period (the 1 kHz ones would be unstable with 1 period of delay)
-        controller=dataclasses.replace(CONFIG.controller, kp=4.0, kd=3.0),
+        # PD with gains for a 50 ms period (the 1 kHz ones would be unstable with 1 period of
+        # delay; so would the super-twisting's Sec. 5.5 gains)
+        controller=dataclasses.replace(CONFIG.controller, kind="pd", kp=4.0, kd=3.0),
         # the ISMO's gains are designed for T = 1 ms (its stability rule fails at 50 ms)
         observer=dataclasses.replace(CONFIG.observer, kind="finite_difference"),
+        # the CDI model is trained at T = 1 ms (the loader refuses it at 50 ms)
+        cdi=dataclasses.replace(CONFIG.cdi, enabled=False),
     )
     scenario = _short_scenario(4.0)
     stop = threading.Event()
