@@ -100,6 +100,7 @@ class Daemon:
         self.controller = make_controller(config, self.model)
         self.shaper = make_reference_shaper(config, self.model)  # SPEC §4: q_d → q_r
         self.reaction = ReactionModes(config.reaction, n, config.period_s)
+        self.reaction.bind(self.trajectory)
         self._gamma: np.ndarray | None = getattr(self.controller, "gamma", None)  # ST's γ
         self.cdi: CdiRuntime | None = load_cdi(config)
         # The observer converges within ~0.08 s from x̂(0) (README, observer): its transient
@@ -248,7 +249,6 @@ class Daemon:
         if fault is None and self.mode is Mode.ENABLING:
             fault = self._step_enabling()
         reaction = self.reaction
-        reaction.bind(self.trajectory)  # the operator's task commands may swap it
         if self.mode in _REACTING and fault is None:
             decision = self.cdi.decision if self.cdi is not None else FREE
             self._set_mode(Mode(int(reaction.on_decision(decision, q))))
