@@ -75,7 +75,7 @@ def make_controller(config: DaemonConfig, model: RobotModel) -> Controller:
             limit,
             friction,
         )
-    return ResettablePD(model, ctrl.kp, ctrl.kd)
+    return ComputedTorquePD(model, ctrl.kp, ctrl.kd)
 
 
 def make_reference_shaper(config: DaemonConfig, model: RobotModel) -> ReferenceShaperLike:
@@ -89,21 +89,3 @@ def make_reference_shaper(config: DaemonConfig, model: RobotModel) -> ReferenceS
 
         constraints = replace(constraints, linear=(), cartesian=())
     return ReferenceShaper(constraints, config.dof, model)
-
-
-class ResettablePD(ComputedTorquePD):
-    """The computed-torque PD (3.44) behind the common interface (no state, τ̂_d unused)."""
-
-    def torque(
-        self,
-        q: np.ndarray,
-        dq: np.ndarray,
-        q_r: np.ndarray,
-        dq_r: np.ndarray,
-        ddq_r: np.ndarray,
-        tau_ext: np.ndarray | None = None,
-    ) -> np.ndarray:
-        return super().torque(q, dq, q_r, dq_r, ddq_r)
-
-    def reset(self) -> None:
-        """Nothing to reset: the PD has no state."""

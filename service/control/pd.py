@@ -10,6 +10,30 @@ from __future__ import annotations
 import numpy as np
 
 from safehrc.models.base import RobotModel
+from safehrc.models.friction import FrictionModel
+
+
+def computed_torque(
+    model: RobotModel,
+    q: np.ndarray,
+    dq: np.ndarray,
+    acc: np.ndarray,
+    out: np.ndarray,
+    friction: FrictionModel | None = None,
+    friction_out: np.ndarray | None = None,
+    tau_ext: np.ndarray | None = None,
+) -> np.ndarray:
+    """τ = M̂(q) a + Ĉ(q, q̇) q̇ + Ĝ(q) [+ F̂(q̇)] [− τ̂_d] into ``out`` (n,): the inverse-dynamics
+    step every controller here shares ((3.44), (5.28)); the commanded acceleration ``acc`` is
+    the controller's own."""
+    np.dot(model.mass_matrix(q), acc, out=out)
+    out += model.coriolis_vector(q, dq)
+    out += model.gravity(q)
+    if friction is not None:
+        out += friction.torque(dq, out=friction_out)
+    if tau_ext is not None:
+        out -= tau_ext
+    return out
 
 
 class ComputedTorquePD:
@@ -30,13 +54,15 @@ class ComputedTorquePD:
         q_r: np.ndarray,
         dq_r: np.ndarray,
         ddq_r: np.ndarray,
+        tau_ext: np.ndarray | None = None,
     ) -> np.ndarray:
+        """(3.44); ``tau_ext`` is accepted for the common interface and not used."""
         acc = self._acc
         np.subtract(q_r, q, out=acc)
         acc *= self.kp
         acc += self.kd * (dq_r - dq)
         acc += ddq_r
-        np.dot(self.model.mass_matrix(q), acc, out=self.tau)
-        self.tau += self.model.coriolis_vector(q, dq)
-        self.tau += self.model.gravity(q)
-        return self.tau
+        return computed_torque(self.model, q, dq, acc, self.tau)
+
+    def reset(self) -> None:
+        """Nothing to reset: the PD has no state."""

@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from safehrc.config import SlidingModeConfig
+from safehrc.control.pd import computed_torque
 from safehrc.models.base import RobotModel
 from safehrc.models.friction import FrictionModel
 
@@ -54,11 +55,14 @@ class SlidingModeController:
         self._acc *= -p.k
         self._acc -= p.c * self._de
         self._acc += ddq_r
-        np.dot(self.model.mass_matrix(q), self._acc, out=self.tau)
-        self.tau += self.model.coriolis_vector(q, dq)
-        self.tau += self.model.gravity(q)
-        if self.friction is not None:
-            self.tau += self.friction.torque(dq, out=self._f)
-        if p.feedforward_tau_ext and tau_ext is not None:
-            self.tau -= tau_ext
+        computed_torque(
+            self.model,
+            q,
+            dq,
+            self._acc,
+            self.tau,
+            self.friction,
+            self._f,
+            tau_ext if p.feedforward_tau_ext else None,
+        )
         return self.tau

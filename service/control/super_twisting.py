@@ -31,6 +31,7 @@ import math
 import numpy as np
 
 from safehrc.config import SuperTwistingConfig
+from safehrc.control.pd import computed_torque
 from safehrc.models.base import RobotModel
 from safehrc.models.friction import FrictionModel
 
@@ -124,14 +125,16 @@ class SuperTwistingController:
         np.multiply(self._de, -p.c, out=self._acc)
         self._acc += ddq_r
         self._acc += self._u
-        mass = self.model.mass_matrix(q)
-        np.dot(mass, self._acc, out=self.tau)
-        self.tau += self.model.coriolis_vector(q, dq)
-        self.tau += self.model.gravity(q)
-        if self.friction is not None:
-            self.tau += self.friction.torque(dq, out=self._f)
-        if p.feedforward_tau_ext and tau_ext is not None:
-            self.tau -= tau_ext
+        computed_torque(
+            self.model,
+            q,
+            dq,
+            self._acc,
+            self.tau,
+            self.friction,
+            self._f,
+            tau_ext if p.feedforward_tau_ext else None,
+        )
         frozen: np.ndarray | None = None
         if p.anti_windup:
             # the integral's next step moves τ_i by −M̂_ii γ_i T sgn σ_i: freeze it when τ_i
