@@ -43,8 +43,10 @@ vm-test: setup system-deps
 ## test: everything CI runs — lint, types, the suite (netns included), the VM suite
 test: setup system-deps lint typecheck unit vm-test
 
+## bench: every benchmark (≈ 1 h 20 min on 2 cores; realtime ones need root for the netns),
+## each leaving runs/bench/NAME.json and .log, then README's results table regenerated
 bench: setup
-	$(BIN)/safehrc bench loop --seconds 60 --json runs/bench-loop.json
+	$(BIN)/safehrc bench all --out runs/bench
 
 clean:
 	rm -rf runs build *.egg-info .pytest_cache .mypy_cache .ruff_cache

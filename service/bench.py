@@ -248,8 +248,29 @@ def bench_loop(
     figures["bus_load_pct"] = {ch: b["load_pct"] for ch, b in summary["bus"].items()}
     log("bench loop: lockstep speed")
     figures["lockstep"] = lockstep_speed(config)
+    figures["goals"] = loop_goals(figures)
     _print_table(figures)
     return figures
+
+
+LOCKSTEP_GOAL = 5.0  # × real time (the walking skeleton's goal)
+
+
+def loop_goals(f: dict[str, Any]) -> list[dict[str, Any]]:
+    """The loop's goals, measured on this run."""
+    from safehrc.drivers.busload import WARN_LOAD_PCT
+
+    d = f["daemon"]
+    speed = f["lockstep"]["realtime_factor"]
+    load = max(f["bus_load_pct"].values())
+    return [
+        {"goal": f"lockstep ≥ {LOCKSTEP_GOAL:g}× real time", "met": speed >= LOCKSTEP_GOAL,
+         "value": speed},
+        {"goal": f"bus load ≤ {WARN_LOAD_PCT:g} % on every bus", "met": load <= WARN_LOAD_PCT,
+         "value": f["bus_load_pct"]},
+        {"goal": "realtime run ends NOMINAL, no fault", "met": d["mode"] == "NOMINAL"
+         and not d["faults"], "value": {"mode": d["mode"], "faults": len(d["faults"])}},
+    ]  # fmt: skip
 
 
 def _print_table(f: dict[str, Any]) -> None:

@@ -35,6 +35,7 @@ from typing import Any
 
 import numpy as np
 
+from safehrc.bench import machine_info
 from safehrc.config import DaemonConfig, MomentumConfig, ReactionConfig
 from safehrc.metrics import CDI_AFTER_S, align, cdi_metrics
 
@@ -272,7 +273,9 @@ def bench_cdi(
     compute = bench_cdi_compute(cfg)
     stage = [r["metrics"]["loop"]["stages_us"].get("diagnose", {}) for r in held_out]
     figures: dict[str, Any] = {
+        "machine": machine_info(),
         "model": str(cfg.resolve(cfg.cdi.model)),
+        "model_offline": offline_figures(cfg.resolve(cfg.cdi.model)),
         "cdi": {
             "held_out": pooled(cdi_decide, held_out),
             "free_motion": pooled(cdi_decide, free),
@@ -329,6 +332,15 @@ def plot_events(runs: Sequence[dict[str, Any]], period_s: float, out_dir: Path) 
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return [path]
+
+
+def offline_figures(model: Path) -> dict[str, Any]:
+    """What ``safehrc train fit`` measured for the model (its metadata): CV and test accuracy."""
+    from safehrc.diagnosis.classifier import read_npz
+
+    _, meta = read_npz(model)
+    keys = ("cv_accuracy", "test_accuracy", "window", "trained_by")
+    return {k: meta[k] for k in keys if k in meta}
 
 
 def _free_alarm_rate(figures: dict[str, Any], who: str) -> float | None:

@@ -248,8 +248,25 @@ def bench_telemetry(
         ),
     }
     figures["received_pct"] = runs["fast"]["subscriber"]["received_pct"]
+    figures["goals"] = evaluate_goals(figures)
     _print_table(figures)
     return figures
+
+
+def evaluate_goals(f: dict[str, Any]) -> list[dict[str, Any]]:
+    """Issue 7's goals, measured on this run."""
+    s = f["slow_vs_off"]
+    ratio = s["compute_p99_ratio"]
+    off, slow = s["overruns"]["off"], s["overruns"]["slow"]
+    return [
+        {"goal": "≥ 99.9 % of the state samples received on loopback", "met":
+         f["received_pct"] >= 99.9, "value": f["received_pct"]},
+        {"goal": "telemetry cost in the cycle ≤ 10 µs p99", "met": f["tap_us"]["p99"] <= 10.0,
+         "value": f["tap_us"]["p99"]},
+        {"goal": "slow subscriber: compute p99 and overruns within 5 % of telemetry off",
+         "met": ratio is not None and ratio <= 1.05 and slow <= 1.05 * max(off, 1),
+         "value": {"p99_ratio": ratio, "overruns_slow": slow, "overruns_off": off}},
+    ]  # fmt: skip
 
 
 def _ratio(a: float, b: float) -> float | None:

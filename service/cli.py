@@ -79,9 +79,23 @@ def _build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default=None, help="write the ground truth (truth.npz) here")
     p.set_defaults(handler=_cmd_plant)
 
-    p = sub.add_parser("bench", help="benchmarks: loop, soak, telemetry, observer, control, cdi")
-    p.add_argument("name", choices=["loop", "soak", "telemetry", "observer", "control", "cdi"])
+    p = sub.add_parser(
+        "bench",
+        help="benchmarks: loop, soak, telemetry, observer, control, cdi; all (every one, then "
+        "README's results table); table (the table again from saved JSON)",
+    )
+    p.add_argument(
+        "name",
+        choices=["loop", "soak", "telemetry", "observer", "control", "cdi", "all", "table"],
+    )
     p.add_argument("--minutes", type=float, default=None, help="soak: duration (default 10)")
+    p.add_argument(
+        "--out", default="runs/bench", help="all/table: the JSON and logs (default runs/bench)"
+    )
+    p.add_argument("--only", default=None, help="all: a comma-separated subset, e.g. loop,soak")
+    p.add_argument(
+        "--readme", default="README.md", help="all/table: the README to update ('-': print)"
+    )
     p.add_argument("--config", default=DEFAULT_CONFIG)
     p.add_argument(
         "--seconds", type=float, default=None, help="loop/telemetry: 60 s; observer: scenario cap"
@@ -239,6 +253,8 @@ def _cmd_plant(args: argparse.Namespace) -> int:
 def _cmd_bench(args: argparse.Namespace) -> int:
     from safehrc.bench import bench_loop
 
+    if args.name in ("all", "table"):
+        return _cmd_bench_all(args)
     config = _config(args.config)
     log = lambda m: print(m, file=sys.stderr)  # noqa: E731
     if args.name == "observer":
@@ -269,6 +285,40 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         figures = bench(config, seconds=seconds, log=log)
     if args.json:
         Path(args.json).write_text(json.dumps(figures, indent=2) + "\n", encoding="utf-8")
+    return EXIT_OK
+
+
+def _cmd_bench_all(args: argparse.Namespace) -> int:
+    from safehrc import bench_all
+
+    out = Path(args.out)
+    readme = None if args.readme == "-" else Path(args.readme)
+    if readme is not None and not readme.exists():
+        raise ConfigError(str(readme), "", "an existing README (--readme)")
+    if args.name == "all":
+        _config(args.config)  # a bad config is exit 2 now, not six failed benchmarks later
+        only = [n.strip() for n in args.only.split(",")] if args.only else None
+        soak = 10.0 if args.minutes is None else args.minutes
+        log = lambda m: print(m, file=sys.stderr, flush=True)  # noqa: E731
+        record = bench_all.run_all(out, config=args.config, soak_minutes=soak, only=only, log=log)
+    else:
+        record_file = out / "all.json"
+        record = json.loads(record_file.read_text()) if record_file.exists() else None
+    figures = bench_all.load_figures(out)
+    if not figures:
+        raise ConfigError(
+            str(out), "", "a directory with benchmark JSON (--out; run `safehrc bench all`)"
+        )
+    table = bench_all.render(figures, record)
+    if readme is None:
+        print(table)
+    else:
+        bench_all.update_readme(readme, table)
+        print(f"{readme}: results table regenerated from {out}", file=sys.stderr)
+    failed = [n for n, r in (record or {}).get("runs", {}).items() if r["exit_code"] != 0]
+    if args.name == "all" and failed:
+        print(f"safehrc: bench all: failed: {', '.join(failed)}", file=sys.stderr)
+        return EXIT_FAULT
     return EXIT_OK
 
 

@@ -1,0 +1,462 @@
+"""``safehrc bench all`` / ``make bench``: every benchmark, then the README's results table.
+
+Each benchmark runs as its own ``safehrc bench NAME --json DIR/NAME.json`` process (a crash or
+a fault in one does not take the others down; its log is DIR/NAME.log). ``safehrc bench table``
+renders the table again from the JSON files already in DIR, without running anything.
+
+The table goes between the markers ``<!-- bench-all:begin -->`` and ``<!-- bench-all:end -->``
+of README.md: first the headline figures next to the dissertation's and the baselines' (each
+from the JSON of this run, never typed in), then every goal of every benchmark with its measured
+value and met / not met, then the machine and how long each benchmark took.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from safehrc.bench import BenchError
+
+BEGIN = "<!-- bench-all:begin -->"
+END = "<!-- bench-all:end -->"
+
+# (name, extra arguments) in the order they run; the realtime ones last, on a machine that has
+# calmed down from the lockstep ones.
+BENCHES: tuple[tuple[str, tuple[str, ...]], ...] = (
+    ("observer", ()),
+    ("control", ()),
+    ("cdi", ()),
+    ("loop", ("--seconds", "60")),
+    ("telemetry", ("--seconds", "60")),
+    ("soak", ()),  # --minutes from bench all's own option
+)
+NAMES = tuple(name for name, _ in BENCHES)
+
+
+@dataclass(frozen=True)
+class Row:
+    """One headline: what, the dissertation's figure, the baseline's, ours (text)."""
+
+    area: str
+    what: str
+    dissertation: str
+    baseline: str
+    ours: str
+
+
+# ------------------------------------------------------------------------------- running
+def run_all(
+    out_dir: Path,
+    *,
+    config: str | None,
+    soak_minutes: float,
+    only: Sequence[str] | None = None,
+    log: Callable[[str], None],
+) -> dict[str, Any]:
+    """Run the benchmarks (``only``: a subset, by name) one process each; return the run log
+    (also written to DIR/all.json). A benchmark that fails is recorded and the others run."""
+    unknown = sorted(set(only or ()) - set(NAMES))
+    if unknown:
+        raise BenchError(f"bench all --only: unknown benchmark(s) {unknown}; expected {NAMES}")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    record_file = out_dir / "all.json"
+    record: dict[str, Any] = (
+        json.loads(record_file.read_text(encoding="utf-8")) if record_file.exists() else {}
+    )
+    record.setdefault("runs", {})
+    for name, extra in BENCHES:
+        if only and name not in only:
+            continue
+        args = list(extra)
+        if name == "soak":
+            args = ["--minutes", f"{soak_minutes:g}"]
+        cmd = [sys.executable, "-m", "safehrc.cli", "bench", name, *args]
+        cmd += ["--json", str(out_dir / f"{name}.json")]
+        if config:
+            cmd += ["--config", config]
+        log(f"bench all: {name} ({' '.join(cmd[3:])}), log in {out_dir / (name + '.log')}")
+        t0 = time.monotonic()
+        with (out_dir / f"{name}.log").open("w", encoding="utf-8") as out:
+            proc = subprocess.run(cmd, stdout=out, stderr=subprocess.STDOUT, check=False)
+        wall = round(time.monotonic() - t0, 1)
+        record["runs"][name] = {
+            "command": "safehrc " + " ".join(cmd[3:]),
+            "exit_code": proc.returncode,
+            "wall_s": wall,
+            "finished": time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime()),
+        }
+        log(f"bench all: {name} exit {proc.returncode} after {wall:g} s")
+        record_file.write_text(json.dumps(record, indent=2) + "\n", encoding="utf-8")
+    return record
+
+
+def load_figures(out_dir: Path) -> dict[str, dict[str, Any]]:
+    """NAME → the figures in DIR/NAME.json, for the benchmarks that left one."""
+    figures = {}
+    for name in NAMES:
+        path = out_dir / f"{name}.json"
+        if path.exists():
+            try:
+                figures[name] = json.loads(path.read_text(encoding="utf-8"))
+            except json.JSONDecodeError as exc:
+                raise BenchError(f"{path}: not valid JSON ({exc})") from exc
+    return figures
+
+
+# ------------------------------------------------------------------------------ rendering
+def fmt(value: Any, digits: int = 3) -> str:
+    """A measured value as short text: floats to ``digits`` significant digits, lists as
+    a / b / c, dicts as k: v; None as —."""
+    if value is None:
+        return "—"
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    if isinstance(value, float):
+        if not math.isfinite(value):
+            return str(value)
+        if value == 0.0:
+            return "0"
+        magnitude = math.floor(math.log10(abs(value)))
+        if -3 <= magnitude < 6:
+            return f"{round(value, max(0, digits - 1 - magnitude)):g}"
+        return f"{value:.{digits - 1}e}"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, (list, tuple)):
+        return " / ".join(fmt(v, digits) for v in value)
+    if isinstance(value, dict):
+        return "; ".join(f"{k}: {fmt(v, digits)}" for k, v in value.items())
+    return str(value)
+
+
+def _pct(x: float | None) -> str:
+    return "—" if x is None else f"{100.0 * x:.1f} %"
+
+
+def _get(d: Any, *keys: Any) -> Any:
+    """d[k1][k2]… or None where any level is missing (an older JSON, a failed benchmark)."""
+    for k in keys:
+        try:
+            d = d[k]
+        except (KeyError, IndexError, TypeError):
+            return None
+    return d
+
+
+def _observer_rows(f: dict[str, Any]) -> list[Row]:
+    def scenario(name: str) -> dict[str, Any] | None:
+        return next((s for s in f.get("scenarios", []) if s["scenario"] == name), None)
+
+    def variant(res: dict[str, Any] | None, prefix: str) -> dict[str, Any] | None:
+        if res is None:
+            return None
+        return next((o for o in res["observers"] if o["variant"].startswith(prefix)), None)
+
+    sine = scenario("observer-sec34-sine")
+    square = scenario("observer-sec35-square")
+    ismo_sine, mo_sine = variant(sine, "ismo"), variant(sine, "momentum, q̇ filtered")
+    ismo_sq, mo_sq = variant(square, "ismo"), variant(square, "momentum, q̇ filtered")
+    conv = _get(f, "convergence", "zero", "converged_s")
+    cpu = _get(f, "compute_us", "ismo", "cpu")
+    mo_cpu = _get(f, "compute_us", "momentum", "cpu")
+    return [
+        Row(
+            "observer",
+            "τ̂ RMSE, Sec. 3.4 sinusoid, % of peak (j1 / j2 / j3)",
+            "plots only (Fig. 3.2)",
+            f"momentum K_O {fmt(_get(mo_sine, 'k_o'))}: {fmt(_get(mo_sine, 'tau_rmse_pct'), 2)}",
+            fmt(_get(ismo_sine, "tau_rmse_pct"), 2),
+        ),
+        Row(
+            "observer",
+            "q̂̇ RMSE, Sec. 3.4 sinusoid [rad/s]",
+            "—",
+            f"filtered difference: {fmt(_get(mo_sine, 'dq_rmse_rad_s'), 2)}",
+            fmt(_get(ismo_sine, "dq_rmse_rad_s"), 2),
+        ),
+        Row(
+            "observer",
+            "50 % step delay, Sec. 3.5 squares [ms]",
+            "—",
+            f"momentum K_O {fmt(_get(mo_sq, 'k_o'))}: {fmt(_get(mo_sq, 'step_delay_ms'))}",
+            fmt(_get(ismo_sq, "step_delay_ms")),
+        ),
+        Row(
+            "observer",
+            "convergence from x̂(0) = 0, Sec. 3.4 [s]",
+            "≈ 0.0625",
+            "—",
+            fmt(conv),
+        ),
+        Row(
+            "observer",
+            "compute per step, 3 joints, CPU p50 / p99 [µs]",
+            "—",
+            f"momentum: {fmt([_get(mo_cpu, 'p50'), _get(mo_cpu, 'p99')], 2)}",
+            fmt([_get(cpu, "p50"), _get(cpu, "p99")], 2),
+        ),
+    ]
+
+
+def _cdi_rows(f: dict[str, Any]) -> list[Row]:
+    held = _get(f, "cdi", "held_out") or {}
+    base = _get(f, "baseline", "held_out") or {}
+
+    def alarms(who: str) -> float | None:
+        sets = [_get(f, who, "held_out"), _get(f, who, "free_motion")]
+        minutes = sum(s["free_minutes"] for s in sets if s)
+        alarms = sum(s["false_alarms"] for s in sets if s)
+        return 10.0 * alarms / minutes if minutes else None
+
+    offline = _get(f, "model_offline", "test_accuracy")
+    return [
+        Row(
+            "CDI",
+            "offline test accuracy at b = 300 ms (the shipped model)",
+            "96.5 %",
+            "—",
+            _pct(offline),
+        ),
+        Row(
+            "CDI",
+            f"held-out events identified before they end ({fmt(held.get('events'))} events)",
+            "99.6 % (465 / 467)",
+            f"thresholds on the momentum residual: {_pct(base.get('event_accuracy'))}",
+            _pct(held.get("event_accuracy")),
+        ),
+        Row(
+            "CDI",
+            "detection delay median / p95 [ms]",
+            "≈ 20",
+            fmt([base.get("delay_ms_median"), base.get("delay_ms_p95")]),
+            fmt([held.get("delay_ms_median"), held.get("delay_ms_p95")]),
+        ),
+        Row(
+            "CDI",
+            "false alarms per 10 min of free motion",
+            "—",
+            fmt(alarms("baseline")),
+            fmt(alarms("cdi")),
+        ),
+        Row(
+            "CDI",
+            "compute per cycle (features + forward + diagnoser), p50 / p99 [µs]",
+            "—",
+            "—",
+            fmt([_get(f, "compute_us", "update", k) for k in ("p50_us", "p99_us")], 2),
+        ),
+    ]
+
+
+def _control_rows(f: dict[str, Any]) -> list[Row]:
+    runs = f.get("scenarios", {})
+
+    def worst(kind: str, key: str) -> float | None:
+        values = [r[kind][key] for r in runs.values() if kind in r]
+        return max(values) if values else None
+
+    def rmse(kind: str) -> float | None:
+        v = _get(runs, "control-sec55", kind, "tracking_rmse_admissible_rad")
+        return max(v) if v else None
+
+    def tv(kind: str) -> float | None:
+        v = _get(runs, "control-sec55", kind, "tau_total_variation_nm")
+        return sum(v) if v else None
+
+    def p50(kind: str) -> float | None:
+        return _get(runs, "control-sec55", kind, "compute_us", "p50")
+
+    rivals = (("PD", "pd"), ("SMC", "smc"), ("CBF-QP", "cbf_pd"))
+    return [
+        Row(
+            "controller",
+            "constraint_max, worst over the scenarios [rad] (≤ 0: never left the safe set)",
+            "short transient violations tolerated",
+            ", ".join(f"{n} {fmt(worst(k, 'constraint_max'))}" for n, k in rivals),
+            fmt(worst("super_twisting", "constraint_max")),
+        ),
+        Row(
+            "controller",
+            "tracking RMSE of q_r while q_d is admissible, Sec. 5.5, worst joint [rad]",
+            "small (Fig. 5.3)",
+            ", ".join(f"{n} {fmt(rmse(k))}" for n, k in rivals),
+            fmt(rmse("super_twisting")),
+        ),
+        Row(
+            "controller",
+            "τ total variation, Sec. 5.5, sum over joints [N·m]",
+            "—",
+            ", ".join(f"{n} {fmt(tv(k))}" for n, k in rivals),
+            fmt(tv("super_twisting")),
+        ),
+        Row(
+            "controller",
+            "shaping + controller compute p50, Sec. 5.5 [µs]",
+            "—",
+            ", ".join(f"{n} {fmt(p50(k))}" for n, k in rivals),
+            fmt(p50("super_twisting")),
+        ),
+    ]
+
+
+def _loop_rows(f: dict[str, Any]) -> list[Row]:
+    d = f.get("daemon", {})
+    c, w = d.get("compute_us", {}), d.get("wake_latency_us", {})
+    base = f.get("baseline_wake_latency_us", {})
+    ls = f.get("lockstep", {})
+    return [
+        Row(
+            "loop",
+            f"realtime cycle compute p50 / p99 [µs], {fmt(f.get('seconds'))} s, plant process",
+            "—",
+            "—",
+            fmt([c.get("p50"), c.get("p99")]),
+        ),
+        Row(
+            "loop",
+            "wake latency p50 / p99 [µs] (baseline: bare sleep loop, same policy)",
+            "—",
+            fmt([base.get("p50"), base.get("p99")]),
+            fmt([w.get("p50"), w.get("p99")]),
+        ),
+        Row(
+            "loop",
+            "overruns / skipped slots / cycles; final mode",
+            "—",
+            "—",
+            f"{fmt(d.get('overruns'))} / {fmt(d.get('skipped_slots'))} / {fmt(d.get('cycles'))}; "
+            f"{d.get('mode', '—')}",
+        ),
+        Row(
+            "loop",
+            "lockstep speed, × real time (whole command / cycle loop)",
+            "—",
+            "—",
+            fmt([ls.get("realtime_factor"), ls.get("loop_realtime_factor")]),
+        ),
+    ]
+
+
+def _soak_rows(f: dict[str, Any]) -> list[Row]:
+    w, b = f.get("wake_latency_us", {}), f.get("bare_wake_latency_us", {})
+    faults = f.get("faults") or []
+    return [
+        Row(
+            "soak",
+            f"{fmt(f.get('seconds', 0) / 60)} min realtime: drift [cycles], RSS growth [KiB]",
+            "—",
+            "—",
+            f"{fmt(f.get('drift_cycles'))}, {fmt(f.get('rss_growth_kb'))}",
+        ),
+        Row(
+            "soak",
+            "overruns; wake latency p99 / max [µs] (baseline: bare sleep loop)",
+            "—",
+            f"{fmt(f.get('bare_overruns'))}; {fmt([b.get('p99'), b.get('max')])}",
+            f"{fmt(f.get('overruns'))}; {fmt([w.get('p99'), w.get('max')])}",
+        ),
+        Row(
+            "soak",
+            "final mode; faults",
+            "—",
+            "—",
+            f"{f.get('mode', '—')}; "
+            + (", ".join(f"{x['fault']} at {fmt(x['t_s'])} s" for x in faults) or "none"),
+        ),
+    ]
+
+
+def _telemetry_rows(f: dict[str, Any]) -> list[Row]:
+    s = f.get("slow_vs_off", {})
+    return [
+        Row("telemetry", "state samples received on loopback, 60 s at 1 kHz", "—", "—",
+            f"{fmt(f.get('received_pct'))} %"),
+        Row("telemetry", "the cycle's tap p50 / p99 [µs]", "—", "—",
+            fmt([_get(f, "tap_us", "p50"), _get(f, "tap_us", "p99")], 2)),
+        Row("telemetry", "cycle compute p99, slow subscriber ÷ telemetry off (ABBA)", "—",
+            f"off ÷ off (noise floor): {fmt(s.get('noise_floor_p99_ratio'))}",
+            fmt(s.get("compute_p99_ratio"))),
+    ]  # fmt: skip
+
+
+HEADLINES: dict[str, Callable[[dict[str, Any]], list[Row]]] = {
+    "observer": _observer_rows,
+    "cdi": _cdi_rows,
+    "control": _control_rows,
+    "loop": _loop_rows,
+    "soak": _soak_rows,
+    "telemetry": _telemetry_rows,
+}
+
+
+def _cell(text: str) -> str:
+    return text.replace("|", "\\|").replace("\n", " ")
+
+
+def render(figures: dict[str, dict[str, Any]], record: dict[str, Any] | None = None) -> str:
+    """The markdown between the README's markers (without the markers)."""
+    lines = [
+        "Generated by `make bench` (`safehrc bench all`) from the JSON files it leaves in "
+        "`runs/bench/`; regenerate the table alone with `safehrc bench table`.",
+        "",
+    ]
+    machine = next((f["machine"] for f in figures.values() if "machine" in f), None)
+    if machine:
+        lines.append(
+            f"Machine: {machine.get('cpus')} CPUs, Python {machine.get('python')}, "
+            f"Linux {machine.get('kernel')}."
+        )
+        lines.append("")
+    lines += [
+        "| area | what | dissertation | baseline | safehrc |",
+        "|---|---|---|---|---|",
+    ]
+    for name in NAMES:
+        if name not in figures:
+            lines.append(f"| {name} | not run (no `{name}.json`) | | | |")
+            continue
+        try:
+            rows = HEADLINES[name](figures[name])
+        except (KeyError, TypeError, ValueError) as exc:
+            raise BenchError(f"{name}.json: unexpected layout ({exc!r})") from exc
+        for r in rows:
+            cells = (r.area, r.what, r.dissertation, r.baseline, r.ours)
+            lines.append("| " + " | ".join(_cell(c) for c in cells) + " |")
+    lines += ["", "Every goal of the issues, measured in the same run:", ""]
+    lines += ["| benchmark | goal | measured | met |", "|---|---|---|---|"]
+    for name in NAMES:
+        for g in figures.get(name, {}).get("goals", []):
+            value = fmt(g.get("value"))
+            if len(value) > 300:
+                value = value[:297] + "…"
+            met = "met" if g.get("met") else "**not met**"
+            lines.append(f"| {name} | {_cell(g['goal'])} | {_cell(value)} | {met} |")
+    runs = (record or {}).get("runs", {})
+    if runs:
+        lines += ["", "| benchmark | command | exit | wall [s] | finished |"]
+        lines.append("|---|---|---|---|---|")
+        for name in NAMES:
+            if name in runs:
+                r = runs[name]
+                lines.append(
+                    f"| {name} | `{r['command']}` | {r['exit_code']} | {fmt(r['wall_s'])} "
+                    f"| {r['finished']} |"
+                )
+    return "\n".join(lines)
+
+
+def update_readme(readme: Path, table: str) -> None:
+    """Replace what is between the markers (both must be there, in order, once each)."""
+    text = readme.read_text(encoding="utf-8")
+    if text.count(BEGIN) != 1 or text.count(END) != 1 or text.index(BEGIN) > text.index(END):
+        raise BenchError(f"{readme}: expected one {BEGIN} and after it one {END}")
+    head, rest = text.split(BEGIN)
+    _, tail = rest.split(END)
+    readme.write_text(f"{head}{BEGIN}\n{table}\n{END}{tail}", encoding="utf-8")

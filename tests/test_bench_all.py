@@ -1,0 +1,135 @@
+"""`safehrc bench all` / `bench table`: the README's results table from the benchmarks' JSON."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from safehrc import bench_all, bench_cdi
+from safehrc.bench import BenchError
+
+
+def _held(events: int, accuracy: float, median: float, p95: float, alarms: int) -> dict:
+    return {
+        "events": events,
+        "correct": round(events * accuracy),
+        "event_accuracy": accuracy,
+        "by_class": {},
+        "delay_ms_median": median,
+        "delay_ms_p95": p95,
+        "false_alarms": alarms,
+        "free_minutes": 10.0,
+        "false_alarms_per_10min": float(alarms),
+    }
+
+
+def _free(alarms: int) -> dict:
+    return {**_held(0, 0.0, 0.0, 0.0, alarms), "event_accuracy": None, "free_minutes": 10.0}
+
+
+def cdi_figures() -> dict:
+    """The layout `safehrc bench cdi` writes, with made-up numbers."""
+    f = {
+        "machine": {"cpus": 2, "python": "3.11.7", "kernel": "6.1.0-test"},
+        "model_offline": {"test_accuracy": 0.9783, "cv_accuracy": 0.9778},
+        "cdi": {"held_out": _held(458, 0.8559, 19.7, 355.9, 3), "free_motion": _free(1)},
+        "baseline": {"held_out": _held(458, 0.869, 21.8, 307.7, 20), "free_motion": _free(40)},
+        "compute_us": {"update": {"p50_us": 25.3, "p99_us": 169.8}},
+    }
+    f["goals"] = bench_cdi.evaluate_goals(f)
+    return f
+
+
+def test_fmt_is_short_and_exact_enough() -> None:
+    assert bench_all.fmt(0.000183357) == "1.83e-04"
+    assert bench_all.fmt(19.7285) == "19.7"
+    assert bench_all.fmt(60071) == "60071"
+    assert bench_all.fmt([1.3411, 1.1422, None]) == "1.34 / 1.14 / —"
+    assert bench_all.fmt({"cdi": 0.8559, "baseline": 0.869}) == "cdi: 0.856; baseline: 0.869"
+    assert bench_all.fmt(True) == "yes"
+
+
+def test_render_puts_our_figures_beside_the_dissertation_and_the_baseline() -> None:
+    table = bench_all.render({"cdi": cdi_figures()})
+    row = next(line for line in table.splitlines() if "identified before they end" in line)
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    assert cells == [
+        "CDI",
+        "held-out events identified before they end (458 events)",
+        "99.6 % (465 / 467)",
+        "thresholds on the momentum residual: 86.9 %",
+        "85.6 %",
+    ]
+    alarms = next(line for line in table.splitlines() if "false alarms per 10 min" in line)
+    # (3 + 1) alarms in 20 free minutes → 2 per 10 min; the baseline's (20 + 40) → 30
+    assert alarms.rstrip().endswith("| 30 | 2 |")
+    offline = "| offline test accuracy at b = 300 ms (the shipped model) | 96.5 % | — | 97.8 % |"
+    assert offline in table
+    assert "| cdi | event accuracy ≥ 99.6 % | 0.856 | **not met** |" in table
+    assert "| cdi | median delay ≤ 20 ms | 19.7 | met |" in table
+    # a benchmark without JSON is named, not silently left out
+    assert "| observer | not run (no `observer.json`) |" in table
+    assert "Machine: 2 CPUs, Python 3.11.7, Linux 6.1.0-test." in table
+
+
+def test_update_readme_replaces_only_between_the_markers(tmp_path: Path) -> None:
+    readme = tmp_path / "README.md"
+    readme.write_text(f"# title\n\nbefore\n{bench_all.BEGIN}\nold table\n{bench_all.END}\nafter\n")
+    bench_all.update_readme(readme, "new table")
+    assert readme.read_text() == (
+        f"# title\n\nbefore\n{bench_all.BEGIN}\nnew table\n{bench_all.END}\nafter\n"
+    )
+    bench_all.update_readme(readme, "newer")  # idempotent structure: markers stay, once each
+    assert readme.read_text().count(bench_all.BEGIN) == 1
+    assert "new table" not in readme.read_text()
+
+
+@pytest.mark.parametrize(
+    "text",
+    ["no markers", f"{bench_all.END}\n{bench_all.BEGIN}", f"{bench_all.BEGIN}{bench_all.BEGIN}"],
+)
+def test_update_readme_refuses_a_readme_without_its_markers(tmp_path: Path, text: str) -> None:
+    readme = tmp_path / "README.md"
+    readme.write_text(text)
+    with pytest.raises(BenchError, match="expected one"):
+        bench_all.update_readme(readme, "table")
+    assert readme.read_text() == text  # untouched
+
+
+def test_run_all_refuses_unknown_benchmarks(tmp_path: Path) -> None:
+    with pytest.raises(BenchError, match="unknown benchmark"):
+        bench_all.run_all(tmp_path, config=None, soak_minutes=1, only=["lop"], log=print)
+
+
+def _safehrc(*args: str, cwd: Path) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "safehrc.cli", *args],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        timeout=120,
+    )
+
+
+def test_bench_table_cli_regenerates_the_readme(tmp_path: Path) -> None:
+    out = tmp_path / "bench"
+    out.mkdir()
+    (out / "cdi.json").write_text(json.dumps(cdi_figures()))
+    readme = tmp_path / "README.md"
+    readme.write_text(f"x\n{bench_all.BEGIN}\n{bench_all.END}\ny\n")
+    proc = _safehrc("bench", "table", "--out", str(out), "--readme", str(readme), cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    text = readme.read_text()
+    assert "| CDI | detection delay median / p95 [ms] | ≈ 20 | 21.8 / 308 | 19.7 / 356 |" in text
+    assert text.startswith("x\n") and text.endswith("y\n")
+
+
+def test_bench_table_cli_without_json_is_a_usage_error(tmp_path: Path) -> None:
+    proc = _safehrc("bench", "table", "--out", str(tmp_path), "--readme", "-", cwd=tmp_path)
+    assert proc.returncode == 2
+    assert "a directory with benchmark JSON" in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1
