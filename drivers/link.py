@@ -56,16 +56,13 @@ _COB_ID_INVALID = 1 << 31
 class DriveStats:
     """Counters per drive, updated by the cycle (never reset while running)."""
 
-    tpdo_fresh: int = 0
-    tpdo_missing: int = 0  # absent at the cycle's read deadline (value held)
-    tpdo_late: int = 0  # arrived after the deadline, before the next SYNC
-    tpdo_unexpected: int = 0  # a second TPDO within one cycle
+    tpdo_fresh: int = 0  # cycles whose TPDO answered that cycle's SYNC
+    tpdo_missing: int = 0  # cycles without it by the read deadline (value extrapolated)
+    tpdo_late: int = 0  # TPDOs that answered an older SYNC (arrived after its cycle)
+    tpdo_lost: int = 0  # SYNCs never answered (lockstep, where that is certain)
+    tpdo_unexpected: int = 0  # more TPDOs than SYNCs (a duplicate, or a foreign sender)
     emcy: int = 0
     heartbeats: int = 0
-
-    @property
-    def tpdo_lost(self) -> int:
-        return max(0, self.tpdo_missing - self.tpdo_late)
 
 
 @dataclass(frozen=True)
@@ -107,6 +104,19 @@ class DriveLink:
     Per-cycle outputs (preallocated, overwritten every cycle; shapes (n,)):
     ``statusword`` [-], ``position_counts`` [counts], ``q`` [rad], ``fresh`` [bool],
     ``state`` (CiA 402 states), ``missing_streak`` [cycles].
+
+    Which SYNC a TPDO answers: a drive answers every SYNC with one TPDO (transmission type
+    1), in order, so the n-th TPDO of a drive answers the n-th SYNC it saw — counted from its
+    first TPDO, which answers the newest SYNC. ``missing_streak`` is the age of the newest
+    encoder sample in cycles (0: it answers this cycle's SYNC, ``fresh``). A drive that
+    fell behind (a stalled simulated plant; a drive that sent late) shows as TPDOs of older
+    SYNCs arriving after the newer SYNC: they are late, never this cycle's reading. A SYNC
+    that is never answered (a lost TPDO — CAN retransmits, so a drive that skipped a SYNC)
+    leaves the count behind for good, which by counts alone looks exactly like a drive that
+    lags: the samples are then treated as old, and the hold budget turns that into a
+    ``tpdo_timeout`` — fail safe rather than control on readings of unknown age. In lockstep
+    the plant has handled the cycle's SYNC before the read, so a TPDO after our SYNC
+    answers it: there a gap is booked as lost (``tpdo_lost``) and the count resynchronises.
     """
 
     def __init__(self, config: DaemonConfig, buses: Mapping[str, can.BusABC]) -> None:
@@ -164,6 +174,9 @@ class DriveLink:
         self.fresh = np.zeros(n, dtype=bool)
         self.ever_received = np.zeros(n, dtype=bool)
         self.missing_streak = np.zeros(n, dtype=np.int64)
+        # SYNC ↔ TPDO accounting (class docstring): index of the SYNC the newest TPDO answers
+        self._answered = np.zeros(n, dtype=np.int64)
+        self._answering = np.zeros(n, dtype=bool)  # the drive's first TPDO has been seen
         self.controlword = np.zeros(n, dtype=np.int64)
         self.state: list[cia402.State402] = [cia402.State402.NOT_READY_TO_SWITCH_ON] * n
         self.nmt_state: list[codec.NmtState | None] = [None] * n
@@ -176,7 +189,8 @@ class DriveLink:
         self.echo = sync_echo_supported(config.bus)
         # Lockstep without echo: the plant ran between our SYNC and this read, so every frame
         # read in a cycle is that cycle's — no cut needed (and no echo frames to copy around).
-        self._order_cut = not self.echo and config.loop.clock == "lockstep"
+        self._lockstep = config.loop.clock == "lockstep"
+        self._order_cut = not self.echo and self._lockstep
         self._sync_wall_time = 0.0
 
     # ------------------------------------------------------------------ budget
@@ -424,12 +438,10 @@ class DriveLink:
             if joint is not None:
                 if not self._unpack_tpdo(joint, msg.data):
                     continue  # wrong DLC: neither a position nor this cycle's TPDO
-                if not echo_seen:  # a TPDO of the previous cycle that missed its deadline
-                    self.stats.drives[joint].tpdo_late += 1
+                if not self._answers_this_sync(joint, echo_seen):
+                    self.stats.drives[joint].tpdo_late += 1  # an older SYNC's: not this q
                     continue
-                if self.fresh[joint]:
-                    self.stats.drives[joint].tpdo_unexpected += 1
-                else:
+                if not self.fresh[joint]:
                     remaining -= 1
                 self.fresh[joint] = True
                 continue
@@ -437,6 +449,31 @@ class DriveLink:
         if self.echo and not echo_seen and not until_echo:
             self.stats.sync_echo_missing += 1
         return remaining == 0
+
+    def _answers_this_sync(self, joint: int, after_sync: bool) -> bool:
+        """Book one TPDO of ``joint``; True when it answers this cycle's SYNC."""
+        sent = self.stats.sync_sent
+        if self._answering[joint]:
+            self._answered[joint] += 1
+        else:  # its first TPDO: drives answer SYNC only from OPERATIONAL on
+            self._answering[joint] = True
+            self._answered[joint] = sent if after_sync else sent - 1
+        if self._answered[joint] > sent:  # more TPDOs than SYNCs
+            self.stats.drives[joint].tpdo_unexpected += 1
+            self._answered[joint] = sent
+        elif self._lockstep and after_sync and self._answered[joint] < sent:
+            # Lockstep: the plant has handled this cycle's SYNC before the read, so a TPDO
+            # after it answers it — the SYNCs between were never answered (lost TPDOs).
+            self.stats.drives[joint].tpdo_lost += int(sent - self._answered[joint])
+            self._answered[joint] = sent
+        return after_sync and self._answered[joint] == sent
+
+    def _sample_age(self, j: int) -> int:
+        """Cycles since the SYNC the newest TPDO of joint j answers (class docstring); ≥ 1,
+        called for a joint without this cycle's TPDO."""
+        if not self._answering[j]:
+            return int(self.missing_streak[j]) + 1
+        return max(1, int(self.stats.sync_sent - self._answered[j]))
 
     def _unpack_tpdo(self, joint: int, data: bytearray) -> bool:
         """Decode a TPDO into statusword and position; False (counted) on a wrong DLC."""
@@ -473,11 +510,12 @@ class DriveLink:
     def decode(self) -> np.ndarray:
         """Update missing streaks and CiA 402 states; return q [rad] (n,) of this cycle."""
         for j in range(self.n):
+            if not self.fresh[j]:
+                self.missing_streak[j] = self._sample_age(j)
             if self.fresh[j]:
                 self.missing_streak[j] = 0
                 self.stats.drives[j].tpdo_fresh += 1
             else:
-                self.missing_streak[j] += 1
                 self.stats.drives[j].tpdo_missing += 1
             self.state[j] = cia402.decode_statusword(int(self.statusword[j]))
         np.multiply(self.position_counts, self._rad_per_count, out=self.q)

@@ -69,6 +69,7 @@ def test_faults_tpdo_drop_within_budget_then_drive_fault(tmp_path):
     m = result.metrics
     j2 = m["drives"][1]
     assert j2["tpdo_missing"] == 2 and j2["tpdo_late"] == 0
+    assert j2["tpdo_lost"] == 2  # booked when the drive answered promptly again
     assert len(m["faults"]) == 1
     fault = m["faults"][0]
     assert fault["fault"] in ("emcy", "drive_fault") and fault["joint"] == 0

@@ -53,9 +53,12 @@ def test_plant_and_daemon_processes_track_in_realtime(tmp_path):
     assert loop["compute_us"]["count"] == loop["cycles"]
     drives = summary["drives"]
     for d in drives:
-        # every TPDO is accounted for: fresh + missing = cycles; late ones are not lost ones
+        # every SYNC is accounted for: answered in its cycle (fresh) or not (missing); the
+        # plant process loses no TPDO on loopback, so every missing one arrives late — but
+        # the last few before the shutdown — and none is taken for a later cycle's reading
         assert d["tpdo_fresh"] + d["tpdo_missing"] == loop["cycles"]
-        assert d["tpdo_lost"] == d["tpdo_missing"] - d["tpdo_late"]
+        assert d["tpdo_lost"] == 0
+        assert 0 <= d["tpdo_missing"] - d["tpdo_late"] <= 5
         assert d["heartbeats"] > 0
     print(
         "late TPDOs per drive:",

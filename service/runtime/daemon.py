@@ -166,8 +166,8 @@ class Daemon:
         """One cycle: read, decode, estimate, supervise, shape, control, sanitize, write, record."""
         stats = self.stats
         stage = stats.stage
+        deadline = self.clock.begin_cycle(self.link, stats)  # sleeps to the slot, sends SYNC
         t0 = time.perf_counter_ns()
-        deadline = self.clock.begin_cycle(self.link, stats)
         self.link.collect(deadline)
         t1 = time.perf_counter_ns()
         q = self._measured_q(self.link.decode())
@@ -206,7 +206,7 @@ class Daemon:
         stage["compute"].add((t6 - t1) / 1e3)
         stats.cycles += 1
         self.clock.end_cycle(stats)
-        if stats.overrun_streak:
+        if stats.overrun_streak and getattr(self.clock, "sync", "loop") == "periodic":
             # The RPDO went out after the next SYNC: the drive latches the previous target once
             # more and this one is superseded before it acts. Tell the estimator so.
             k = self.link.cycle
@@ -216,9 +216,10 @@ class Daemon:
             self._fault = None
 
     def _measured_q(self, q_held: np.ndarray) -> np.ndarray:
-        """Joint angles [rad] (n,) for this cycle: a joint whose TPDO is missing (held within
-        the budget) is extrapolated linearly, q + q̂̇₀ T · (cycles missing), so that neither
-        the observer nor the controller sees the arm stop dead.
+        """Joint angles [rad] (n,) for this cycle: a joint without this cycle's TPDO (held
+        within the budget) is extrapolated linearly from its newest sample, q + q̂̇₀ T · age
+        (``link.missing_streak``: cycles since the SYNC that sample answers), so that
+        neither the observer nor the controller sees the arm stop dead.
 
         q̂̇₀ is the velocity estimate of the last cycle that had the joint's encoder: the
         observer fed with its own extrapolation would close a loop on itself, q̂̇ → q → q̂̇,

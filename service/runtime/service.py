@@ -23,6 +23,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from safehrc.config import DaemonConfig
 from safehrc.drivers.bus import open_buses
 from safehrc.runtime.clock import RealtimeClock
@@ -32,6 +34,8 @@ from safehrc.runtime.realtime import apply_realtime, reset_scheduler, restore_gc
 from safehrc.telemetry import telemetry_service
 
 FLIGHT_RECORDER_CYCLES = 2000
+"""Cycles the ring keeps; ``--out DIR`` writes them to DIR/flight.npz at exit (the recorder's
+signals, as ``safehrc sim`` writes telemetry.npz) — what the cycle saw before it stopped."""
 RSS_WARMUP_S = 10.0
 """RSS is sampled at activation, after this much of the cycle (allocations of the first
 cycles: histograms, caches) and at the end; growth = end − warm (``bench soak``)."""
@@ -115,6 +119,7 @@ def run_daemon(
         with (out_dir / "events.jsonl").open("w") as fh:
             for event in daemon.events:
                 fh.write(json.dumps(event, separators=(",", ":")) + "\n")
+        np.savez_compressed(out_dir / "flight.npz", **daemon.recorder.arrays())
     return summary
 
 
