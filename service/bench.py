@@ -138,6 +138,9 @@ def two_process_run(
                 str(seconds + 60),
                 "--out",
                 str(workdir),
+                # the plant stands in for drive firmware: realtime, one step below the daemon
+                "--priority",
+                str(max(1, config.realtime.priority - 1)),
             ],
             stderr=subprocess.PIPE,
             text=True,

@@ -150,6 +150,7 @@ def netns_run(
             _wait_for_line(sub_proc, "subscriber:", timeout_s=30)
         plant_cmd = ["plant", "--config", str(cfg_file), "--scenario", str(BENCH_SCENARIO)]
         plant_cmd += ["--duration", str(seconds + 60), "--out", str(workdir)]
+        plant_cmd += ["--priority", str(max(1, config.realtime.priority - 1))]  # as bench loop
         plant = subprocess.Popen([*wrap, *exe, *plant_cmd], stderr=subprocess.PIPE, text=True)
         try:
             _wait_for_line(plant, "plant:", timeout_s=60)

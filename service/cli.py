@@ -77,6 +77,13 @@ def _build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scenario", required=True)
     p.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
     p.add_argument("--out", default=None, help="write the ground truth (truth.npz) here")
+    p.add_argument(
+        "--priority",
+        type=int,
+        default=None,
+        help="run at SCHED_FIFO with this priority (it stands in for drive firmware, which "
+        "answers every SYNC at once; keep it below the daemon's)",
+    )
     p.set_defaults(handler=_cmd_plant)
 
     p = sub.add_parser(
@@ -238,6 +245,12 @@ def _cmd_plant(args: argparse.Namespace) -> int:
 
     config = _config(args.config)
     scenario = _scenario(args.scenario, config)
+    if args.priority is not None:
+        from safehrc.runtime.realtime import sched_fifo
+
+        report = sched_fifo(args.priority)
+        print(f"plant (realtime) SCHED_FIFO {'ok' if report.ok else 'REFUSED'} ({report.detail})",
+              file=sys.stderr, flush=True)  # fmt: skip
     stop = _stop_on_signals()
     run_plant(
         config,
