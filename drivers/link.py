@@ -103,18 +103,19 @@ class DriveLink:
 
     Per-cycle outputs (preallocated, overwritten every cycle; shapes (n,)):
     ``statusword`` [-], ``position_counts`` [counts], ``q`` [rad], ``fresh`` [bool],
-    ``state`` (CiA 402 states), ``missing_streak`` [cycles].
+    ``state`` (CiA 402 states), ``missing_streak`` [cycles without this cycle's TPDO, in a
+    row], ``sample_age`` [cycles since the SYNC the newest encoder sample answers].
 
     Which SYNC a TPDO answers: a drive answers every SYNC with one TPDO (transmission type
     1), in order, so the n-th TPDO of a drive answers the n-th SYNC it saw — counted from its
-    first TPDO, which answers the newest SYNC. ``missing_streak`` is the age of the newest
-    encoder sample in cycles (0: it answers this cycle's SYNC, ``fresh``). A drive that
+    first TPDO, which answers the newest SYNC (then ``fresh``, ``sample_age`` 0). A drive that
     fell behind (a stalled simulated plant; a drive that sent late) shows as TPDOs of older
     SYNCs arriving after the newer SYNC: they are late, never this cycle's reading. A SYNC
     that is never answered (a lost TPDO — CAN retransmits, so a drive that skipped a SYNC)
     leaves the count behind for good, which by counts alone looks exactly like a drive that
-    lags: the samples are then treated as old, and the hold budget turns that into a
-    ``tpdo_timeout`` — fail safe rather than control on readings of unknown age. In lockstep
+    lags: the samples are then treated as old, no cycle has a current TPDO, and the hold
+    budget (on ``missing_streak``) turns that into a ``tpdo_timeout`` — fail safe rather than
+    control on readings of unknown age. In lockstep
     the plant has handled the cycle's SYNC before the read, so a TPDO after our SYNC
     answers it: there a gap is booked as lost (``tpdo_lost``) and the count resynchronises.
     """
@@ -174,6 +175,7 @@ class DriveLink:
         self.fresh = np.zeros(n, dtype=bool)
         self.ever_received = np.zeros(n, dtype=bool)
         self.missing_streak = np.zeros(n, dtype=np.int64)
+        self.sample_age = np.zeros(n, dtype=np.int64)
         # SYNC ↔ TPDO accounting (class docstring): index of the SYNC the newest TPDO answers
         self._answered = np.zeros(n, dtype=np.int64)
         self._answering = np.zeros(n, dtype=bool)  # the drive's first TPDO has been seen
@@ -468,11 +470,16 @@ class DriveLink:
             self._answered[joint] = sent
         return after_sync and self._answered[joint] == sent
 
+    def rebase_sync_count(self) -> None:
+        """Count afresh from each drive's next TPDO (an operator reset out of FAULT: the
+        arm was held safe, so a count left behind by lost TPDOs is cleared here)."""
+        self._answering[:] = False
+
     def _sample_age(self, j: int) -> int:
         """Cycles since the SYNC the newest TPDO of joint j answers (class docstring); ≥ 1,
         called for a joint without this cycle's TPDO."""
         if not self._answering[j]:
-            return int(self.missing_streak[j]) + 1
+            return int(self.missing_streak[j])
         return max(1, int(self.stats.sync_sent - self._answered[j]))
 
     def _unpack_tpdo(self, joint: int, data: bytearray) -> bool:
@@ -510,12 +517,13 @@ class DriveLink:
     def decode(self) -> np.ndarray:
         """Update missing streaks and CiA 402 states; return q [rad] (n,) of this cycle."""
         for j in range(self.n):
-            if not self.fresh[j]:
-                self.missing_streak[j] = self._sample_age(j)
             if self.fresh[j]:
                 self.missing_streak[j] = 0
+                self.sample_age[j] = 0
                 self.stats.drives[j].tpdo_fresh += 1
             else:
+                self.missing_streak[j] += 1
+                self.sample_age[j] = self._sample_age(j)
                 self.stats.drives[j].tpdo_missing += 1
             self.state[j] = cia402.decode_statusword(int(self.statusword[j]))
         np.multiply(self.position_counts, self._rad_per_count, out=self.q)

@@ -62,11 +62,11 @@ def test_a_tpdo_of_an_older_sync_is_late_never_this_cycles_reading() -> None:
         _cycle(link, drives, 200)
         assert not link.fresh.any(), "an answer to SYNC 2 was taken for SYNC 3's"
         assert (link.position_counts == 200).all()  # the newest sample, one cycle old
-        assert (link.missing_streak == 1).all()
+        assert (link.sample_age == 1).all() and (link.missing_streak == 2).all()
         # SYNC 4: the answers to SYNC 3 and 4 arrive; the second is current
         _cycle(link, drives, 300, 400)
         assert link.fresh.all() and (link.position_counts == 400).all()
-        assert (link.missing_streak == 0).all()
+        assert (link.missing_streak == 0).all() and (link.sample_age == 0).all()
         for d in link.stats.drives:
             assert (d.tpdo_fresh, d.tpdo_missing, d.tpdo_late, d.tpdo_lost) == (2, 2, 2, 0)
     finally:
@@ -76,17 +76,19 @@ def test_a_tpdo_of_an_older_sync_is_late_never_this_cycles_reading() -> None:
 
 def test_a_drive_that_skipped_a_sync_is_held_then_hits_the_budget() -> None:
     """Realtime: counts alone cannot tell a lost TPDO from a lag, so the samples stay old
-    (the supervisor's hold budget then faults) rather than being trusted."""
+    and no cycle has a current reading — the supervisor's hold budget then faults."""
     link, master, drives = _link("realtime")
     try:
         _cycle(link, drives, 100)
         _cycle(link, drives)  # SYNC 2 never answered
-        ages = []
         for k in range(3, 8):
             _cycle(link, drives, 100 * k)
-            ages.append(link.missing_streak.copy())
-        assert not link.fresh.any()
-        assert all((a == 1).all() for a in ages)  # one SYNC behind, every cycle
+            assert not link.fresh.any()
+            assert (link.sample_age == 1).all()  # one SYNC behind, every cycle
+            assert (link.missing_streak == k - 1).all()  # cycles without a current TPDO
+        link.rebase_sync_count()  # the operator's reset out of the FAULT that follows
+        _cycle(link, drives, 900)
+        assert link.fresh.all() and (link.sample_age == 0).all()
     finally:
         master.shutdown()
         drives.shutdown()
@@ -98,7 +100,7 @@ def test_lockstep_books_a_gap_as_lost_and_the_next_tpdo_is_current() -> None:
         _cycle(link, drives, 100)
         _cycle(link, drives)  # the plant dropped its TPDOs of SYNC 2
         _cycle(link, drives)  # and of SYNC 3
-        assert (link.missing_streak == 2).all()
+        assert (link.missing_streak == 2).all() and (link.sample_age == 2).all()
         _cycle(link, drives, 400)
         assert link.fresh.all() and (link.missing_streak == 0).all()
         assert np.all(link.position_counts == 400)

@@ -218,7 +218,7 @@ class Daemon:
     def _measured_q(self, q_held: np.ndarray) -> np.ndarray:
         """Joint angles [rad] (n,) for this cycle: a joint without this cycle's TPDO (held
         within the budget) is extrapolated linearly from its newest sample, q + q̂̇₀ T · age
-        (``link.missing_streak``: cycles since the SYNC that sample answers), so that
+        (``link.sample_age``: cycles since the SYNC that sample answers), so that
         neither the observer nor the controller sees the arm stop dead.
 
         q̂̇₀ is the velocity estimate of the last cycle that had the joint's encoder: the
@@ -228,7 +228,7 @@ class Daemon:
         if not self._measuring or link.fresh.all():
             return q_held
         # within the hold budget only: beyond it the cycle is in FAULT
-        np.minimum(link.missing_streak, self._hold_cycles, out=self._streak_used)
+        np.minimum(link.sample_age, self._hold_cycles, out=self._streak_used)
         np.multiply(self._dq_frozen, self._streak_used, out=self._q_used)
         self._q_used *= self.config.period_s
         self._q_used += q_held
@@ -328,6 +328,7 @@ class Daemon:
             self._set_mode(Mode.NOMINAL)
         elif self.mode is Mode.FAULT:
             self._enabling_cycles = 0
+            self.link.rebase_sync_count()  # e.g. after a tpdo_timeout from lost TPDOs
             self.reaction.resume_from(self._q_now)
             self._set_mode(Mode.ENABLING)
         else:

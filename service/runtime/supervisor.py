@@ -78,9 +78,9 @@ class Supervisor:
             if link.missing_streak[j] > self.hold_cycles and (active or link.ever_received[j]):
                 return Fault(
                     "tpdo_timeout",
-                    f"{self.names[j]} (node {self.node_ids[j]}): no TPDO answering the last "
-                    f"{int(link.missing_streak[j])} SYNCs (hold budget {self.hold_cycles}; "
-                    "missing, late or lost)",
+                    f"{self.names[j]} (node {self.node_ids[j]}): no current TPDO for "
+                    f"{int(link.missing_streak[j])} cycles (hold budget {self.hold_cycles}; "
+                    f"missing, late or lost; newest sample {int(link.sample_age[j])} cycles old)",
                     j,
                 )
         for event in link.emcy_events[self._emcy_seen :]:
