@@ -21,6 +21,7 @@ from typing import Any
 
 from safehrc.config import BusConfig, DaemonConfig
 from safehrc.drivers.bus import open_buses
+from safehrc.errors import ConfigError
 from safehrc.metrics import compute_metrics
 from safehrc.report import write_run
 from safehrc.runtime.clock import LockstepClock
@@ -128,6 +129,15 @@ def run_simulation(
     """
     if seed is not None:
         scenario = dataclasses.replace(scenario, seed=seed)
+    for i, fault in enumerate(scenario.faults):
+        if fault.kind == "delay_tpdo":  # lockstep takes a TPDO after its SYNC for its answer
+            raise ConfigError(
+                scenario.source or "<scenario>",
+                f"faults[{i}].kind",
+                "a fault lockstep can run (delay_tpdo needs a realtime clock: safehrc plant "
+                "+ safehrc run)",
+                fault.kind,
+            )
     cfg = sim_config(config, scenario, transport)
     period = cfg.period_s
     cycles = scenario.cycles(period)

@@ -7,6 +7,8 @@ cycle 1000, not 1001).
 * ``drop_tpdo``: the node's TPDOs of cycles ⌈start/T⌉ … ⌈(start + duration)/T⌉ − 1 never
   reach the bus (the drive still latches; only the frames are lost). 2 ms from 1.0 s at 1 ms:
   cycles 1000 and 1001. ``duration_s`` None: lost from then on.
+* ``delay_tpdo``: the node's TPDOs of the cycles of that span go out ``cycles`` SYNCs later,
+  before that SYNC's own TPDOs (in order, as a drive that answers late would send them).
 * ``drive_fault``: at cycle ⌈at/T⌉ the node's drive goes to FAULT and sends EMCY
   ``error_code``; the torque it applied over the period ending at that SYNC is kept, from the
   next period on it applies none (CiA 402 FAULT: power stage disabled).
@@ -52,6 +54,7 @@ class FaultSchedule:
     def __init__(self, specs: Sequence[FaultSpec], period_s: float) -> None:
         self.period_s = float(period_s)
         self._drops: dict[int, list[tuple[int, float]]] = {}
+        self._delays: dict[int, list[tuple[int, float, int]]] = {}
         self._drive_faults: dict[int, list[tuple[int, int]]] = {}
         self._heartbeat_stop: dict[int, int] = {}
         self._nmt_resets: dict[int, list[int]] = {}
@@ -80,16 +83,19 @@ class FaultSchedule:
                 )
                 self._injections.append((first, end_inj, (_frame_of(spec),) * spec.per_cycle))
                 continue
-            if spec.kind == "drop_tpdo":
+            if spec.kind in ("drop_tpdo", "delay_tpdo"):
                 if spec.start_s is None:
-                    raise ValueError(f"drop_tpdo on node {spec.node} needs start_s")
+                    raise ValueError(f"{spec.kind} on node {spec.node} needs start_s")
                 first = cycle_at(spec.start_s, self.period_s)
                 end: float = (
                     _FOREVER
                     if spec.duration_s is None
                     else cycle_at(spec.start_s + spec.duration_s, self.period_s)
                 )
-                self._drops.setdefault(spec.node, []).append((first, end))
+                if spec.kind == "drop_tpdo":
+                    self._drops.setdefault(spec.node, []).append((first, end))
+                else:
+                    self._delays.setdefault(spec.node, []).append((first, end, spec.cycles))
             else:
                 if spec.at_s is None:
                     raise ValueError(f"drive_fault on node {spec.node} needs at_s")
@@ -103,6 +109,13 @@ class FaultSchedule:
         if windows is None:
             return False
         return any(first <= cycle < end for first, end in windows)
+
+    def tpdo_delay(self, node: int, cycle: int) -> int:
+        """How many SYNCs late node's TPDOs of this cycle go out (0: at once)."""
+        windows = self._delays.get(node)
+        if windows is None:
+            return 0
+        return max((d for first, end, d in windows if first <= cycle < end), default=0)
 
     def heartbeat_dropped(self, node: int, cycle: int) -> bool:
         """Whether node's heartbeat frames of this SYNC cycle are lost."""

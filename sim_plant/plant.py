@@ -47,6 +47,7 @@ import bisect
 import itertools
 import threading
 import time
+from collections import deque
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 
@@ -155,6 +156,8 @@ class SimulatedPlant:
         self.truth = GroundTruth(n, max(1, capacity), ring=truth_ring)
         self.cycle = 0
         self.frames_handled = 0
+        # delay_tpdo: per node, (due cycle, frames) in the order they were latched
+        self._delayed: dict[int, deque[tuple[int, list[tuple[int, bytes | bytearray]]]]] = {}
         self._fd = config.bus.fd
 
         dcf = config.resolve(config.drives.dcf)
@@ -318,9 +321,17 @@ class SimulatedPlant:
                 frames = [f for f in frames if f[0] != HEARTBEAT_BASE + self.node_ids[i]]
             service += frames
         for i in channel.joints:
+            node = self.node_ids[i]
             frames = self.drives[i].latch_position(float(q[i]))
-            if frames and not faults.tpdo_dropped(self.node_ids[i], cycle):
-                self._send(channel, frames)
+            delay = faults.tpdo_delay(node, cycle)
+            held = self._delayed.get(node)
+            while held and (not delay or held[0][0] <= cycle):  # due (all, once on time again)
+                self._send(channel, held.popleft()[1])
+            if frames and not faults.tpdo_dropped(node, cycle):
+                if delay:
+                    self._delayed.setdefault(node, deque()).append((cycle + delay, list(frames)))
+                else:
+                    self._send(channel, frames)
         self._send(channel, service)
         for frame in faults.injected_at(cycle):
             joint = self._joint_of_node.get(frame.node)

@@ -40,10 +40,14 @@ INTERACTION_KINDS = ("collision", "contact")
 """An explicit, labelled pHRI event (``interactions``, the CDI's ground truth)."""
 DISTURBANCE_KINDS = (*PULSE_KINDS, *INTERACTION_KINDS, "interactions")
 
-FAULT_KINDS = ("drop_tpdo", "drive_fault", "heartbeat_stop", "nmt_reset", "error_frames", "frame")
+FAULT_KINDS = (
+    "drop_tpdo", "delay_tpdo", "drive_fault", "heartbeat_stop", "nmt_reset", "error_frames",
+    "frame",
+)  # fmt: skip
 
 _FAULT_KEYS: dict[str, frozenset[str]] = {
     "drop_tpdo": frozenset({"kind", "node", "start_s", "duration_s"}),
+    "delay_tpdo": frozenset({"kind", "node", "start_s", "duration_s", "cycles"}),
     "drive_fault": frozenset({"kind", "node", "at_s", "error_code"}),
     "heartbeat_stop": frozenset({"kind", "node", "at_s"}),
     "nmt_reset": frozenset({"kind", "node", "at_s"}),
@@ -187,6 +191,9 @@ _DISTURBANCE_CLASS: dict[str, type[Any]] = {
 @dataclass(frozen=True)
 class FaultSpec:
     """drop_tpdo: node's TPDOs lost from start_s for duration_s (None = for good).
+    delay_tpdo: node's TPDOs of that span go out ``cycles`` SYNCs late (after a newer SYNC, in
+    order) — a drive that answers late; only meaningful with a realtime clock (lockstep
+    takes a TPDO after its SYNC for that SYNC's, see drivers/link.py).
     drive_fault: node enters FAULT at at_s and sends EMCY error_code.
     heartbeat_stop: node's heartbeats stop at at_s (the drive runs on: a lost error control).
     nmt_reset: node resets its communication at at_s (as after a brown-out): boot-up, then
@@ -197,7 +204,13 @@ class FaultSpec:
     bus — malformed TPDOs (wrong DLC), unknown COB-IDs, frames of nodes we don't have."""
 
     kind: Literal[
-        "drop_tpdo", "drive_fault", "heartbeat_stop", "nmt_reset", "error_frames", "frame"
+        "drop_tpdo",
+        "delay_tpdo",
+        "drive_fault",
+        "heartbeat_stop",
+        "nmt_reset",
+        "error_frames",
+        "frame",
     ] = param()
     node: int = param(ge=1, le=127, doc="CANopen node id (error_frames, frame: its bus)")
     start_s: float | None = param(None, ge=0, units="s", doc="first cycle of a span")
@@ -210,6 +223,7 @@ class FaultSpec:
     bus_off: bool = param(False, doc="error_frames: with the bus-off error class")
     cob_id: int | None = param(None, ge=0, le=0x7FF, doc="frame: 11-bit COB-ID")
     data: str = param("", doc="frame: payload as hex, at most 8 bytes, e.g. '0102'")
+    cycles: int = param(1, ge=1, le=1000, doc="delay_tpdo: how many SYNCs late")
 
 
 @dataclass(frozen=True)

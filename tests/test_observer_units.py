@@ -69,7 +69,9 @@ class UnitMass(RobotModel):
 @given(
     z=st.floats(0.0, 10.0),
     t_rho=st.floats(0.0, 5.0),
-    delta=st.floats(0.0, 2.0),
+    # a boundary layer is 0 (the implicit sign) or a gain; subnormal widths (≈ 5e-324) leave
+    # r and δ a few ulps each, where the residual cannot be resolved (found by hypothesis)
+    delta=st.one_of(st.just(0.0), st.floats(1e-300, 2.0)),
 )
 def test_implicit_boundary_layer_solves_its_equation(z: float, t_rho: float, delta: float):
     r = implicit_boundary_layer(z, t_rho, delta)

@@ -61,7 +61,7 @@ def _start(ns: str, cfg: Path, out: Path) -> tuple[subprocess.Popen[str], subpro
     plant = run_in_netns(
         ns,
         [*EXE, "plant", "--config", str(cfg), "--scenario", str(SCENARIO), "--duration", "60",
-         "--out", str(out)],
+         "--out", str(out), "--priority", "79"],  # as the benchmarks: drive firmware's stand-in
         stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
     _wait_ready(plant, "plant:")

@@ -172,7 +172,7 @@ def test_good_file_values(tmp_path: Path) -> None:
         (
             "name: x\nduration_s: 1\nfaults:\n  - {kind: bus_off, node: 1, at_s: 0.5}\n",
             "faults[0].kind",
-            "one of 'drop_tpdo', 'drive_fault'",
+            "one of 'drop_tpdo', 'delay_tpdo', 'drive_fault'",
         ),
         (
             "name: x\nduration_s: 1\noperator:\n  - {at_s: 0.5, command: reboot}\n",

@@ -171,6 +171,8 @@ def test_daemon_notifies_ready_watchdog_status_and_stopping(tmp_path):
                 str(BENCH_SCENARIO),
                 "--duration",
                 "120",
+                "--priority",  # as the benchmarks: it stands in for drive firmware
+                str(max(1, config.realtime.priority - 1)),
             ],
             env=plant_env,
             stderr=subprocess.PIPE,

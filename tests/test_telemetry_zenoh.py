@@ -181,7 +181,9 @@ def test_status_and_events_over_zenoh():
                 f"{PREFIX}/events", lambda s: events.append(decode_json(s.payload.to_bytes()))
             )
             wait_for(lambda: service.session_open)
-            time.sleep(0.3)  # the subscription reaches the daemon's session
+            # events are not stored: the fault must not be published before the subscription
+            # has reached the daemon's session (a fixed 0.3 s sleep was not always enough)
+            wait_for(lambda: service.subscribed("events"))
             for _ in range(300):
                 daemon.step()
             wait_for(lambda: any(e["kind"] == "fault" for e in events))

@@ -207,7 +207,11 @@ class TelemetryService:
 
     def state_subscribed(self) -> bool:
         """Whether a subscriber matches ``…/state`` (Zenoh's matching status)."""
-        publisher = self._entities.get("state")
+        return self.subscribed("state")
+
+    def subscribed(self, channel: str) -> bool:
+        """Whether a subscriber matches ``…/<channel>`` (state, events, cdi)."""
+        publisher = self._entities.get(channel)
         try:
             return publisher is not None and bool(publisher.matching_status.matching)
         except Exception:  # the session closed meanwhile

@@ -1,11 +1,13 @@
-"""A compute stall (overrun burst) in the realtime cycle: shorter than ``overrun_limit`` it is
-counted and the arm carries on; as long as the limit it is ``overrun_streak`` — zero torque and
-quick stop in that cycle, FAULT, the event with its flight record.
+"""Faults only a realtime clock can show, in process on python-can's virtual bus with the
+simulated plant serving from a thread, at 50 Hz (a 20 ms period leaves the normal cycle,
+< 1 ms, far from an overrun on a loaded machine: the tests assert behaviour, not timing).
 
-In process, on python-can's virtual bus with the simulated plant serving from a thread, at
-50 Hz (a 20 ms period leaves the normal cycle, < 1 ms, far from an overrun on a loaded
-machine; the stall is injected as 1.5 periods of sleep in the estimator, so the test asserts
-behaviour, not timing)."""
+* a compute stall (overrun burst, 1.5 periods of sleep in the estimator): shorter than
+  ``overrun_limit`` it is counted and the arm carries on; as long as the limit it is
+  ``overrun_streak`` — zero torque and quick stop in that cycle, FAULT, the flight record;
+* delayed TPDOs (``delay_tpdo``: a drive that answers SYNCs late): never taken for the
+  current reading — the joint is extrapolated from the late sample by its age — and beyond
+  the hold budget ``tpdo_timeout``."""
 
 from __future__ import annotations
 
@@ -22,7 +24,7 @@ from safehrc.runtime import daemon as daemon_module
 from safehrc.runtime.clock import RealtimeClock
 from safehrc.runtime.daemon import Daemon, Mode
 from safehrc.sim_plant.plant import SimulatedPlant
-from safehrc.sim_plant.scenario import load_scenario
+from safehrc.sim_plant.scenario import FaultSpec, load_scenario
 
 RATE_HZ = 50.0
 T = 1.0 / RATE_HZ
@@ -51,7 +53,9 @@ def _config() -> DaemonConfig:
     )
 
 
-def _run(stall_cycles: int, monkeypatch: pytest.MonkeyPatch) -> tuple[Daemon, SimulatedPlant]:
+def _run(
+    stall_cycles: int, monkeypatch: pytest.MonkeyPatch, faults: tuple[FaultSpec, ...] = ()
+) -> tuple[Daemon, SimulatedPlant]:
     config = _config()
     real = daemon_module.make_estimator
 
@@ -73,7 +77,7 @@ def _run(stall_cycles: int, monkeypatch: pytest.MonkeyPatch) -> tuple[Daemon, Si
 
     monkeypatch.setattr(daemon_module, "make_estimator", lambda c, m: Stalling(real(c, m)))
     scenario = load_scenario(PROJECT_ROOT / "config/scenarios/skeleton-faults.yaml", 3, [1, 2, 3])
-    scenario = dataclasses.replace(scenario, duration_s=3.0, faults=())
+    scenario = dataclasses.replace(scenario, duration_s=3.0, faults=faults)
     with (
         open_buses(config, receive_own_messages=False) as plant_buses,
         open_buses(config) as daemon_buses,
@@ -117,3 +121,53 @@ def test_a_burst_as_long_as_the_limit_faults_with_zero_torque(monkeypatch):
     assert np.all(mode[after] == int(Mode.FAULT))
     assert len(fault["flight_record"]["t"]) > 0
     assert plant.cycle >= len(t)  # the plant kept answering: the fault is the cycle's own
+
+
+def test_late_tpdos_are_never_the_current_reading(monkeypatch):
+    """Node 2 answers one SYNC late for 6 cycles (hold budget 10): its readings are counted
+    late and extrapolated by their age, so the cycle's q stays on the true q; then on time."""
+    start = 1.0
+    delay = FaultSpec(kind="delay_tpdo", node=2, start_s=start, duration_s=6 * T, cycles=1)
+    daemon, plant = _run(0, monkeypatch, (delay,))
+    assert [e for e in daemon.events if e["kind"] == "fault"] == []
+    rec, truth = daemon.recorder.arrays(), plant.truth.arrays()
+    t, fresh = rec["t"], rec["fresh_mask"]
+    k0 = int(np.flatnonzero((fresh & 0b010 == 0) & (t > 0.1))[0])  # the first late cycle
+    assert abs(t[k0] - start) <= T + 1e-9
+    span = np.zeros(len(t), dtype=bool)
+    span[k0 : k0 + 6] = True
+    assert np.all(fresh[span] & 0b010 == 0)  # j2 never current inside the span
+    assert np.all(fresh[~span & (t > 0.1)] == 0b111)  # every joint current outside it
+    j2 = daemon.link.stats.drives[1]
+    assert j2.tpdo_late == 6 and j2.tpdo_lost == 0
+    # the cycle's q for j2 against the plant's true q at the same SYNC: extrapolated, not stale
+    rows = np.searchsorted(truth["t"], t[span] - 1e-9)
+    err = np.abs(rec["q"][span, 1] - truth["q"][rows, 1])
+    step = np.abs(np.diff(truth["q"][:, 1])).max()  # one period of motion at its largest
+    assert err.max() < 0.25 * step, (err, step)
+
+
+def test_tpdos_late_beyond_the_hold_budget_are_a_timeout(monkeypatch):
+    start = 1.0
+    delay = FaultSpec(kind="delay_tpdo", node=2, start_s=start, duration_s=None, cycles=2)
+    daemon, _ = _run(0, monkeypatch, (delay,))
+    (fault,) = [e for e in daemon.events if e["kind"] == "fault"]
+    assert fault["fault"] == "tpdo_timeout" and "j2" in fault["message"]
+    hold = daemon.config.supervisor.tpdo_hold_cycles
+    rec = daemon.recorder.arrays()
+    k0 = int(np.flatnonzero((rec["fresh_mask"] & 0b010 == 0) & (rec["t"] > 0.1))[0])
+    assert abs(fault["t_s"] - (rec["t"][k0] + hold * T)) < 1e-9  # the (budget + 1)-th cycle
+    assert np.all(rec["tau_c"][rec["t"] > fault["t_s"]] == 0.0)
+
+
+def test_lockstep_refuses_delayed_tpdos_with_a_config_error(tmp_path):
+    from safehrc.errors import ConfigError
+    from safehrc.simulate import run_simulation
+
+    config = load_config(PROJECT_ROOT / "config/planar3.yaml")
+    scenario = load_scenario(PROJECT_ROOT / "config/scenarios/skeleton-faults.yaml", 3, [1, 2, 3])
+    delay = FaultSpec(kind="delay_tpdo", node=2, start_s=0.1, duration_s=0.01, cycles=1)
+    scenario = dataclasses.replace(scenario, duration_s=0.2, faults=(delay,))
+    with pytest.raises(ConfigError, match=r"faults\[0\]\.kind: expected a fault lockstep can run"):
+        run_simulation(config, scenario, tmp_path, plots=False)
+    assert not any(tmp_path.iterdir())  # refused before anything ran
