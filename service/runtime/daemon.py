@@ -92,6 +92,7 @@ class Daemon:
                 f"{n} joints",
             )
         self.link = DriveLink(config, buses)
+        self._independent_sync = config.loop.clock == "realtime" and config.loop.sync == "periodic"
         self.supervisor = Supervisor(config, watched=watched_files(config))
         self.stats = LoopStats()
         self.recorder = CycleRecorder(record_capacity, n, ring=ring)
@@ -206,9 +207,12 @@ class Daemon:
         stage["compute"].add((t6 - t1) / 1e3)
         stats.cycles += 1
         self.clock.end_cycle(stats)
-        if stats.overrun_streak and getattr(self.clock, "sync", "loop") == "periodic":
-            # The RPDO went out after the next SYNC: the drive latches the previous target once
-            # more and this one is superseded before it acts. Tell the estimator so.
+        if stats.overrun_streak and self._independent_sync:
+            # The RPDO went out after the next SYNC (produced by the kernel's BCM, not by this
+            # thread): the drive latches the previous target once more and this one is
+            # superseded before it acts. Tell the estimator so. With ``sync: loop`` this
+            # thread sends the next SYNC itself, after this RPDO: a late cycle delays the SYNC
+            # (counted as an overrun) but the drive still latches this target.
             k = self.link.cycle
             self._tau_sent[k % 2] = self._tau_sent[(k - 1) % 2]
         if self._fault is not None:
