@@ -109,15 +109,21 @@ class Baseline:
         )
 
 
-def tune_baseline(runs: Sequence[dict[str, Any]], period_s: float) -> tuple[Baseline, float]:
-    """The grid's best factors and dwell for event accuracy on ``runs`` (ties: fewer alarms)."""
+def tune_baseline(
+    runs: Sequence[dict[str, Any]], period_s: float, alarm_budget: float | None = None
+) -> tuple[Baseline, float]:
+    """The grid's best factors and dwell for event accuracy on ``runs`` (ties: fewer alarms).
+
+    ``alarm_budget`` [false alarms per 10 min of free motion]: only settings within it compete
+    (a comparison at equal false alarms); when none is, the one with the fewest alarms."""
     peak = np.max([free_level(r["residual"], r["t"], r["events"]) for r in runs], axis=0)
-    best: tuple[float, int, Baseline] | None = None
+    best: tuple[tuple[bool, float, int], float, Baseline] | None = None
     for fc, fk, dwell in itertools.product(CONTACT_FACTORS, COLLISION_FACTORS, DWELL_MS):
         if fk <= fc:
             continue
         base = Baseline(tuple(peak * fc), tuple(peak * fk), dwell, fc, fk)
         correct = total = alarms = 0
+        free_minutes = 0.0
         for run in runs:
             m = cdi_metrics(
                 run["t"], base.decide(run["residual"], period_s), run["events"], period_s
@@ -125,11 +131,15 @@ def tune_baseline(runs: Sequence[dict[str, Any]], period_s: float) -> tuple[Base
             correct += sum(e["decision"] == e["truth"] for e in m["events"])
             total += len(m["events"])
             alarms += m["false_alarms"]
+            free_minutes += m["free_minutes"]
         score = correct / max(1, total)
-        if best is None or (score, -alarms) > (best[0], -best[1]):
-            best = (score, alarms, base)
+        rate = 10.0 * alarms / free_minutes if free_minutes else 0.0
+        within = alarm_budget is None or rate <= alarm_budget
+        key = (within, score if within else -rate, -alarms)
+        if best is None or key > best[0]:
+            best = (key, score, base)
     assert best is not None
-    return best[2], best[0]
+    return best[2], best[1]
 
 
 # ------------------------------------------------------------------------------- runs
@@ -262,6 +272,13 @@ def bench_cdi(
                 )
     tuning, held_out, free = records["tuning"], records["held_out"], records["free_motion"]
     baseline, tuned_accuracy = tune_baseline(tuning, period)
+    # the same baseline tuned within the CDI's own false-alarm rate on the tuning runs: a
+    # comparison of identification at equal false alarms
+    cdi_tuning = aggregate(
+        [cdi_metrics(r["t"], r["decision"], r["events"], period) for r in tuning], period
+    )
+    budget = 10.0 * cdi_tuning["false_alarms"] / max(cdi_tuning["free_minutes"], 1e-9)
+    equal, equal_accuracy = tune_baseline(tuning, period, alarm_budget=budget)
 
     def pooled(decide: Callable[[dict[str, Any]], np.ndarray], runs: Sequence[Any]) -> Any:
         return aggregate(
@@ -285,6 +302,13 @@ def bench_cdi(
             "tuning_event_accuracy": round(tuned_accuracy, 4),
             "held_out": pooled(base_decide, held_out),
             "free_motion": pooled(base_decide, free),
+        },
+        "baseline_equal_alarms": {
+            "levels": dataclasses.asdict(equal),
+            "tuning_alarm_budget_per_10min": round(budget, 3),
+            "tuning_event_accuracy": round(equal_accuracy, 4),
+            "held_out": pooled(lambda r: equal.decide(r["residual"], period), held_out),
+            "free_motion": pooled(lambda r: equal.decide(r["residual"], period), free),
         },
         "compute_us": compute,
         "diagnose_stage_us_p99_max_over_runs": max(
@@ -371,19 +395,34 @@ def evaluate_goals(figures: dict[str, Any]) -> list[dict[str, Any]]:
             {"cdi": held["event_accuracy"], "baseline": base["event_accuracy"]},
         ),
     ]
+    if "baseline_equal_alarms" in figures:
+        eq = figures["baseline_equal_alarms"]["held_out"]
+        goals.append(
+            (
+                "better than the threshold baseline at the CDI's false-alarm rate",
+                (held["event_accuracy"] or 0) > (eq["event_accuracy"] or 0),
+                {
+                    "cdi": held["event_accuracy"],
+                    "baseline": eq["event_accuracy"],
+                    "baseline_alarms_per_10min": _free_alarm_rate(figures, "baseline_equal_alarms"),
+                },
+            )
+        )
     return [{"goal": g, "met": bool(m), "value": v} for g, m, v in goals]
 
 
 def print_table(figures: dict[str, Any], log: Callable[[str], None]) -> None:
-    rows = [("CDI", figures["cdi"]), ("threshold baseline", figures["baseline"])]
+    rows = [("CDI", "cdi"), ("threshold baseline", "baseline")]
+    if "baseline_equal_alarms" in figures:
+        rows.append(("baseline, equal FA", "baseline_equal_alarms"))
     log(
         f"{'':20} {'events':>7} {'acc %':>7} {'coll ok':>8} {'cont ok':>8} {'med ms':>7} "
         f"{'p95 ms':>7} {'FA/10min':>9}"
     )
-    for name, block in rows:
-        h = block["held_out"]
+    for name, who in rows:
+        h = figures[who]["held_out"]
         c, k = h["by_class"]["collision"], h["by_class"]["contact"]
-        rate = _free_alarm_rate(figures, "cdi" if name == "CDI" else "baseline")
+        rate = _free_alarm_rate(figures, who)
         log(
             f"{name:20} {h['events']:>7} {100 * (h['event_accuracy'] or 0):>7.2f} "
             f"{c['correct']:>4}/{c['events']:<3} {k['correct']:>4}/{k['events']:<3} "

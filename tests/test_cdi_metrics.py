@@ -54,3 +54,33 @@ def test_threshold_baseline_needs_the_dwell_for_contact_and_not_for_collision() 
     assert (d[:29] == FREE).all() and (d[29:40] == CONTACT).all() and (d[40:60] == FREE).all()
     assert (d[60:62] == COLLISION).all() and (d[62:] == FREE).all()
     assert (threshold_decisions(r, np.ones(2), 5 * np.ones(2), 0)[10:40] == CONTACT).all()
+
+
+def test_the_baseline_tuned_within_an_alarm_budget_keeps_it():
+    """Free motion with short bumps (0.6 N·m, 30 ms, every 4 s) and weak contacts (0.45 N·m,
+    0.8 s): catching the contacts needs a level below the bumps — false alarms. Tuned for
+    accuracy alone the baseline takes them; within a budget of 0 alarms it may not."""
+    from safehrc.bench_cdi import tune_baseline
+    from safehrc.metrics import cdi_metrics
+
+    period = 1e-3
+    t = np.arange(0.0, 60.0, period)
+    rng = np.random.default_rng(3)
+    r = 0.05 * rng.standard_normal(len(t))
+    events = []
+    for k, start in enumerate(np.arange(2.0, 58.0, 4.0)):
+        if k % 2:
+            r[(t >= start) & (t < start + 0.03)] += 0.6  # a bump of free motion
+        else:
+            r[(t >= start) & (t < start + 0.8)] += 0.45  # a weak intentional contact
+            events.append({"kind": "contact", "onset_s": float(start), "end_s": start + 0.8})
+    run = {"t": t, "residual": r[:, None], "events": events}
+
+    def alarms(base):
+        m = cdi_metrics(t, base.decide(run["residual"], period), events, period)
+        return m["false_alarms"], sum(e["decision"] == e["truth"] for e in m["events"])
+
+    free, free_score = tune_baseline([run], period)
+    held, held_score = tune_baseline([run], period, alarm_budget=0.0)
+    assert alarms(held)[0] == 0
+    assert alarms(free)[0] > 0 and free_score > held_score
