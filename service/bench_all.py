@@ -208,6 +208,7 @@ def _observer_rows(f: dict[str, Any]) -> list[Row]:
 def _cdi_rows(f: dict[str, Any]) -> list[Row]:
     held = _get(f, "cdi", "held_out") or {}
     base = _get(f, "baseline", "held_out") or {}
+    equal = _get(f, "baseline_equal_alarms", "held_out")
 
     def alarms(who: str) -> float | None:
         sets = [_get(f, who, "held_out"), _get(f, who, "free_motion")]
@@ -216,6 +217,14 @@ def _cdi_rows(f: dict[str, Any]) -> list[Row]:
         return 10.0 * alarms / minutes if minutes else None
 
     offline = _get(f, "model_offline", "test_accuracy")
+    at_equal = (
+        ""
+        if equal is None
+        else (
+            f"; tuned within the CDI's false-alarm rate: {_pct(equal.get('event_accuracy'))}"
+            f" ({fmt(alarms('baseline_equal_alarms'))} alarms / 10 min)"
+        )
+    )
     return [
         Row(
             "CDI",
@@ -228,7 +237,7 @@ def _cdi_rows(f: dict[str, Any]) -> list[Row]:
             "CDI",
             f"held-out events identified before they end ({fmt(held.get('events'))} events)",
             "99.6 % (465 / 467)",
-            f"thresholds on the momentum residual: {_pct(base.get('event_accuracy'))}",
+            f"thresholds on the momentum residual: {_pct(base.get('event_accuracy'))}" + at_equal,
             _pct(held.get("event_accuracy")),
         ),
         Row(

@@ -38,6 +38,10 @@ def cdi_figures() -> dict:
         "model_offline": {"test_accuracy": 0.9783, "cv_accuracy": 0.9778},
         "cdi": {"held_out": _held(458, 0.8559, 19.7, 355.9, 3), "free_motion": _free(1)},
         "baseline": {"held_out": _held(458, 0.869, 21.8, 307.7, 20), "free_motion": _free(40)},
+        "baseline_equal_alarms": {
+            "held_out": _held(458, 0.612, 25.0, 400.0, 2),
+            "free_motion": _free(3),
+        },
         "compute_us": {"update": {"p50_us": 25.3, "p99_us": 169.8}},
     }
     f["goals"] = bench_cdi.evaluate_goals(f)
@@ -61,7 +65,8 @@ def test_render_puts_our_figures_beside_the_dissertation_and_the_baseline() -> N
         "CDI",
         "held-out events identified before they end (458 events)",
         "99.6 % (465 / 467)",
-        "thresholds on the momentum residual: 86.9 %",
+        "thresholds on the momentum residual: 86.9 %; tuned within the CDI's false-alarm "
+        "rate: 61.2 % (2.5 alarms / 10 min)",
         "85.6 %",
     ]
     alarms = next(line for line in table.splitlines() if "false alarms per 10 min" in line)
@@ -71,6 +76,10 @@ def test_render_puts_our_figures_beside_the_dissertation_and_the_baseline() -> N
     assert offline in table
     assert "| cdi | event accuracy ≥ 99.6 % | 0.856 | **not met** |" in table
     assert "| cdi | median delay ≤ 20 ms | 19.7 | met |" in table
+    assert (
+        "| cdi | better than the threshold baseline at the CDI's false-alarm rate | cdi: 0.856; "
+        "baseline: 0.612; baseline_alarms_per_10min: 2.5 | met |"
+    ) in table
     # a benchmark without JSON is named, not silently left out
     assert "| observer | not run (no `observer.json`) |" in table
     assert "Machine: 2 CPUs, Python 3.11.7, Linux 6.1.0-test." in table
