@@ -256,6 +256,9 @@ def bench_cdi(
     wall0 = time.perf_counter()
     sets = {
         "tuning": eval_scenarios(cfg, seed=10_000, minutes=max(2.0, minutes / 4)),
+        # free motion for tuning (fast motion near the torque limits too): where the false
+        # alarms of a threshold come from, so the equal-alarm tuning can see them
+        "tuning_free": free_motion_scenarios(cfg, seed=40_000, minutes=max(2.0, minutes / 4)),
         "held_out": eval_scenarios(cfg, seed=20_000, minutes=minutes),
         "free_motion": free_motion_scenarios(cfg, seed=30_000, minutes=max(2.0, minutes / 3)),
     }
@@ -270,15 +273,14 @@ def bench_cdi(
                     f"{name} {i + 1}/{len(scenarios)}: {record['name']}, "
                     f"{len(record['events'])} events"
                 )
-    tuning, held_out, free = records["tuning"], records["held_out"], records["free_motion"]
+    held_out, free = records["held_out"], records["free_motion"]
+    tuning = records["tuning"] + records["tuning_free"]
     baseline, tuned_accuracy = tune_baseline(tuning, period)
     # the same baseline tuned within the CDI's own false-alarm rate on the tuning runs: a
     # comparison of identification at equal false alarms
-    cdi_tuning = aggregate(
-        [cdi_metrics(r["t"], r["decision"], r["events"], period) for r in tuning], period
-    )
-    budget = 10.0 * cdi_tuning["false_alarms"] / max(cdi_tuning["free_minutes"], 1e-9)
+    budget = _alarm_rate([r["decision"] for r in tuning], tuning, period)
     equal, equal_accuracy = tune_baseline(tuning, period, alarm_budget=budget)
+    equal_rate = _alarm_rate([equal.decide(r["residual"], period) for r in tuning], tuning, period)
 
     def pooled(decide: Callable[[dict[str, Any]], np.ndarray], runs: Sequence[Any]) -> Any:
         return aggregate(
@@ -306,6 +308,8 @@ def bench_cdi(
         "baseline_equal_alarms": {
             "levels": dataclasses.asdict(equal),
             "tuning_alarm_budget_per_10min": round(budget, 3),
+            "tuning_alarms_per_10min": round(equal_rate, 3),
+            "within_budget": equal_rate <= budget,
             "tuning_event_accuracy": round(equal_accuracy, 4),
             "held_out": pooled(lambda r: equal.decide(r["residual"], period), held_out),
             "free_motion": pooled(lambda r: equal.decide(r["residual"], period), free),
@@ -358,6 +362,17 @@ def plot_events(runs: Sequence[dict[str, Any]], period_s: float, out_dir: Path) 
     return [path]
 
 
+def _alarm_rate(
+    decisions: Sequence[np.ndarray], runs: Sequence[dict[str, Any]], period_s: float
+) -> float:
+    """False alarms per 10 min of free motion of these decisions on these runs."""
+    per_run = [
+        cdi_metrics(r["t"], d, r["events"], period_s) for d, r in zip(decisions, runs, strict=True)
+    ]
+    minutes = sum(m["free_minutes"] for m in per_run)
+    return 10.0 * sum(m["false_alarms"] for m in per_run) / minutes if minutes else 0.0
+
+
 def offline_figures(model: Path) -> dict[str, Any]:
     """What ``safehrc train fit`` measured for the model (its metadata): CV and test accuracy."""
     from safehrc.diagnosis.classifier import read_npz
@@ -396,15 +411,18 @@ def evaluate_goals(figures: dict[str, Any]) -> list[dict[str, Any]]:
         ),
     ]
     if "baseline_equal_alarms" in figures:
-        eq = figures["baseline_equal_alarms"]["held_out"]
+        block = figures["baseline_equal_alarms"]
+        eq = block["held_out"]
         goals.append(
             (
-                "better than the threshold baseline at the CDI's false-alarm rate",
+                "better than the threshold baseline tuned within the CDI's false-alarm rate",
                 (held["event_accuracy"] or 0) > (eq["event_accuracy"] or 0),
                 {
                     "cdi": held["event_accuracy"],
                     "baseline": eq["event_accuracy"],
                     "baseline_alarms_per_10min": _free_alarm_rate(figures, "baseline_equal_alarms"),
+                    "cdi_alarms_per_10min": rate,
+                    "budget_reached_on_tuning_runs": block.get("within_budget"),
                 },
             )
         )

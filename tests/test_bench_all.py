@@ -77,8 +77,9 @@ def test_render_puts_our_figures_beside_the_dissertation_and_the_baseline() -> N
     assert "| cdi | event accuracy ≥ 99.6 % | 0.856 | **not met** |" in table
     assert "| cdi | median delay ≤ 20 ms | 19.7 | met |" in table
     assert (
-        "| cdi | better than the threshold baseline at the CDI's false-alarm rate | cdi: 0.856; "
-        "baseline: 0.612; baseline_alarms_per_10min: 2.5 | met |"
+        "| cdi | better than the threshold baseline tuned within the CDI's false-alarm rate | "
+        "cdi: 0.856; baseline: 0.612; baseline_alarms_per_10min: 2.5; cdi_alarms_per_10min: 2; "
+        "budget_reached_on_tuning_runs: — | met |"
     ) in table
     # a benchmark without JSON is named, not silently left out
     assert "| observer | not run (no `observer.json`) |" in table
