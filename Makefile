@@ -43,7 +43,7 @@ vm-test: setup system-deps
 ## test: everything CI runs — lint, types, the suite (netns included), the VM suite
 test: setup system-deps lint typecheck unit vm-test
 
-## bench: every benchmark (≈ 1 h 20 min on 2 cores; realtime ones need root for the netns),
+## bench: every benchmark (≈ 1 h on 2 cores; realtime ones need root for the netns),
 ## each leaving runs/bench/NAME.json and .log, then README's results table regenerated
 bench: setup
 	$(BIN)/safehrc bench all --out runs/bench
