@@ -115,9 +115,9 @@ class DriveLink:
     leaves the count behind for good, which by counts alone looks exactly like a drive that
     lags: the samples are then treated as old, no cycle has a current TPDO, and the hold
     budget (on ``missing_streak``) turns that into a ``tpdo_timeout`` — fail safe rather than
-    control on readings of unknown age. In lockstep
-    the plant has handled the cycle's SYNC before the read, so a TPDO after our SYNC
-    answers it: there a gap is booked as lost (``tpdo_lost``) and the count resynchronises.
+    control on readings of unknown age. In lockstep the plant has handled the cycle's SYNC
+    before the read, so a TPDO after our SYNC answers it: there a gap is booked as lost
+    (``tpdo_lost``) and the count resynchronises.
     """
 
     def __init__(self, config: DaemonConfig, buses: Mapping[str, can.BusABC]) -> None:
