@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from safehrc.bench import BenchError
+from safehrc.errors import ConfigError
 
 BEGIN = "<!-- bench-all:begin -->"
 END = "<!-- bench-all:end -->"
@@ -64,7 +65,7 @@ def run_all(
     (also written to DIR/all.json). A benchmark that fails is recorded and the others run."""
     unknown = sorted(set(only or ()) - set(NAMES))
     if unknown:
-        raise BenchError(f"bench all --only: unknown benchmark(s) {unknown}; expected {NAMES}")
+        raise ConfigError("--only", "", "benchmark names among " + ", ".join(NAMES), unknown)
     out_dir.mkdir(parents=True, exist_ok=True)
     record_file = out_dir / "all.json"
     record: dict[str, Any] = (
@@ -78,7 +79,9 @@ def run_all(
         if name == "soak":
             args = ["--minutes", f"{soak_minutes:g}"]
         cmd = [sys.executable, "-m", "safehrc.cli", "bench", name, *args]
-        cmd += ["--json", str(out_dir / f"{name}.json")]
+        figures_file = out_dir / f"{name}.json"
+        figures_file.unlink(missing_ok=True)  # a failed run must not leave an old one behind
+        cmd += ["--json", str(figures_file)]
         if config:
             cmd += ["--config", config]
         log(f"bench all: {name} ({' '.join(cmd[3:])}), log in {out_dir / (name + '.log')}")
@@ -106,7 +109,7 @@ def load_figures(out_dir: Path) -> dict[str, dict[str, Any]]:
             try:
                 figures[name] = json.loads(path.read_text(encoding="utf-8"))
             except json.JSONDecodeError as exc:
-                raise BenchError(f"{path}: not valid JSON ({exc})") from exc
+                raise ConfigError(str(path), "", "a benchmark's JSON", str(exc)) from exc
     return figures
 
 
@@ -465,7 +468,7 @@ def update_readme(readme: Path, table: str) -> None:
     """Replace what is between the markers (both must be there, in order, once each)."""
     text = readme.read_text(encoding="utf-8")
     if text.count(BEGIN) != 1 or text.count(END) != 1 or text.index(BEGIN) > text.index(END):
-        raise BenchError(f"{readme}: expected one {BEGIN} and after it one {END}")
+        raise ConfigError(str(readme), "", f"one {BEGIN} and after it one {END}")
     head, rest = text.split(BEGIN)
     _, tail = rest.split(END)
     readme.write_text(f"{head}{BEGIN}\n{table}\n{END}{tail}", encoding="utf-8")

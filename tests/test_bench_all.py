@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from safehrc import bench_all, bench_cdi
-from safehrc.bench import BenchError
+from safehrc.errors import ConfigError
 
 
 def _held(events: int, accuracy: float, median: float, p95: float, alarms: int) -> dict:
@@ -105,14 +105,15 @@ def test_update_readme_replaces_only_between_the_markers(tmp_path: Path) -> None
 def test_update_readme_refuses_a_readme_without_its_markers(tmp_path: Path, text: str) -> None:
     readme = tmp_path / "README.md"
     readme.write_text(text)
-    with pytest.raises(BenchError, match="expected one"):
+    with pytest.raises(ConfigError, match="expected one <!-- bench-all:begin -->"):
         bench_all.update_readme(readme, "table")
     assert readme.read_text() == text  # untouched
 
 
 def test_run_all_refuses_unknown_benchmarks(tmp_path: Path) -> None:
-    with pytest.raises(BenchError, match="unknown benchmark"):
+    with pytest.raises(ConfigError, match="expected benchmark names among observer"):
         bench_all.run_all(tmp_path, config=None, soak_minutes=1, only=["lop"], log=print)
+    assert not (tmp_path / "all.json").exists()  # refused before anything ran
 
 
 def _safehrc(*args: str, cwd: Path) -> subprocess.CompletedProcess[str]:
