@@ -286,35 +286,25 @@ def _control_rows(f: dict[str, Any]) -> list[Row]:
         return _get(runs, "control-sec55", kind, "compute_us", "p50")
 
     rivals = (("PD", "pd"), ("SMC", "smc"), ("CBF-QP", "cbf_pd"))
+
+    def versus(what: str, dissertation: str, metric: Callable[[str], float | None]) -> Row:
+        """The super-twisting's figure against each rival's, one metric."""
+        baseline = ", ".join(f"{name} {fmt(metric(kind))}" for name, kind in rivals)
+        return Row("controller", what, dissertation, baseline, fmt(metric("super_twisting")))
+
     return [
-        Row(
-            "controller",
+        versus(
             "constraint_max, worst over the scenarios [rad] (≤ 0: never left the safe set)",
             "short transient violations tolerated",
-            ", ".join(f"{n} {fmt(worst(k, 'constraint_max'))}" for n, k in rivals),
-            fmt(worst("super_twisting", "constraint_max")),
+            lambda kind: worst(kind, "constraint_max"),
         ),
-        Row(
-            "controller",
+        versus(
             "tracking RMSE of q_r while q_d is admissible, Sec. 5.5, worst joint [rad]",
             "small (Fig. 5.3)",
-            ", ".join(f"{n} {fmt(rmse(k))}" for n, k in rivals),
-            fmt(rmse("super_twisting")),
+            rmse,
         ),
-        Row(
-            "controller",
-            "τ total variation, Sec. 5.5, sum over joints [N·m]",
-            "—",
-            ", ".join(f"{n} {fmt(tv(k))}" for n, k in rivals),
-            fmt(tv("super_twisting")),
-        ),
-        Row(
-            "controller",
-            "shaping + controller compute p50, Sec. 5.5 [µs]",
-            "—",
-            ", ".join(f"{n} {fmt(p50(k))}" for n, k in rivals),
-            fmt(p50("super_twisting")),
-        ),
+        versus("τ total variation, Sec. 5.5, sum over joints [N·m]", "—", tv),
+        versus("shaping + controller compute p50, Sec. 5.5 [µs]", "—", p50),
     ]
 
 
