@@ -177,8 +177,9 @@ class DriveLink:
         self.missing_streak = np.zeros(n, dtype=np.int64)
         self.sample_age = np.zeros(n, dtype=np.int64)
         # SYNC ↔ TPDO accounting (class docstring): index of the SYNC the newest TPDO answers
-        self._answered = np.zeros(n, dtype=np.int64)
-        self._answering = np.zeros(n, dtype=bool)  # the drive's first TPDO has been seen
+        # (Python lists: read and written per TPDO in the cycle, where numpy scalars cost more)
+        self._answered = [0] * n
+        self._answering = [False] * n  # the drive's first TPDO has been seen
         self.controlword = np.zeros(n, dtype=np.int64)
         self.state: list[cia402.State402] = [cia402.State402.NOT_READY_TO_SWITCH_ON] * n
         self.nmt_state: list[codec.NmtState | None] = [None] * n
@@ -466,21 +467,21 @@ class DriveLink:
         elif self._lockstep and after_sync and self._answered[joint] < sent:
             # Lockstep: the plant has handled this cycle's SYNC before the read, so a TPDO
             # after it answers it — the SYNCs between were never answered (lost TPDOs).
-            self.stats.drives[joint].tpdo_lost += int(sent - self._answered[joint])
+            self.stats.drives[joint].tpdo_lost += sent - self._answered[joint]
             self._answered[joint] = sent
         return after_sync and self._answered[joint] == sent
 
     def rebase_sync_count(self) -> None:
         """Count afresh from each drive's next TPDO (an operator reset out of FAULT: the
         arm was held safe, so a count left behind by lost TPDOs is cleared here)."""
-        self._answering[:] = False
+        self._answering = [False] * self.n
 
     def _sample_age(self, j: int) -> int:
         """Cycles since the SYNC the newest TPDO of joint j answers (class docstring); ≥ 1,
         called for a joint without this cycle's TPDO."""
         if not self._answering[j]:
             return int(self.missing_streak[j])
-        return max(1, int(self.stats.sync_sent - self._answered[j]))
+        return max(1, self.stats.sync_sent - self._answered[j])
 
     def _unpack_tpdo(self, joint: int, data: bytearray) -> bool:
         """Decode a TPDO into statusword and position; False (counted) on a wrong DLC."""
