@@ -20,10 +20,15 @@ motion) and cut fixed-length windows (Sec. 4.2.3). This builder does the same in
    (b = L is the training window, SPEC §3); free windows end anywhere ``--free-stride-ms``
    apart where no event lies inside the window and the last event ended ≥ ``MARGIN_MS``
    before it, sampled to as many as the run's collision + contact b = L windows (ratio
-   collision : contact : free ≈ 1 : 1 : 2). A window that is not all NOMINAL, or starts in
-   the run's first ``WARMUP_S`` (0 by default), is dropped (counted in meta); so is every
-   window of an event no joint felt (largest |τ_d| < ``MIN_PEAK_NM``, e.g. a force along a
-   link), as the dissertation dropped "unrecognizable pHRI waveforms" (Sec. 4.2.3).
+   collision : contact : free ≈ 1 : 1 : 2); and the run's *hard* free windows on the same grid
+   (``hard`` = 1): the ``HARD_FREE_SHARE`` of candidates whose last ``HARD_FREE_PEAK_MS``
+   reach highest above the run's typical free level (max over joints of the recent |τ̂_d| peak
+   over that joint's median peak) — fast moves against model error and friction, the free
+   windows the runtime's detection gate lets through to the classifier. A window that is not
+   all NOMINAL, or starts in the run's first ``WARMUP_S`` (0 by default), is dropped (counted
+   in meta); so is every window of an event no joint felt (largest |τ_d| < ``MIN_PEAK_NM``,
+   e.g. a force along a link), as the dissertation dropped "unrecognizable pHRI waveforms"
+   (Sec. 4.2.3).
 4. Groups: one id per event (all its windows) and per free stretch between events; the 3:1
    train/test split is drawn per class over groups with ``--seed``, so no group is split.
 
@@ -66,6 +71,11 @@ MARGIN_MS = 50
 WARMUP_S = 0.0
 """No window starts before this. 0: free windows may hold the observer's start transient
 (the daemon's CDI sees it too, from its first full window on); events start at 1.5 s."""
+HARD_FREE_SHARE = 0.02
+"""Share of a run's free candidates also taken as hard free windows (module doc, step 3)."""
+HARD_FREE_PEAK_MS = 20
+"""Recent span whose |τ̂_d| peak ranks the hard free windows (the detection gate's span,
+``diagnosis.training.GATE_WINDOW_MS``)."""
 MIN_PEAK_NM = 1.0
 """Events whose largest joint torque stays below this are left out (the dissertation dropped
 "unrecognizable pHRI waveforms", Sec. 4.2.3); their time stays excluded from free windows."""
@@ -212,6 +222,8 @@ def build_dataset(
         "biases_ms": list(BIASES_MS),
         "margin_ms": MARGIN_MS,
         "min_peak_nm": MIN_PEAK_NM,
+        "hard_free_share": HARD_FREE_SHARE,
+        "hard_free_peak_ms": HARD_FREE_PEAK_MS,
         "warmup_s": WARMUP_S,
         "free_stride_ms": free_stride_ms,
         "rate_per_min": rate_per_min,
@@ -498,9 +510,10 @@ def cut_windows(
     margin_ms: int = MARGIN_MS,
     warmup_s: float = WARMUP_S,
     min_peak_nm: float = MIN_PEAK_NM,
+    hard_share: float = HARD_FREE_SHARE,
 ) -> dict[str, Any]:
     """Windows of one run (module docstring, step 3): arrays ``windows`` (N, L, n) float32,
-    ``label`` int8, ``bias_ms`` int16, ``group`` int32, and ``counts``."""
+    ``label`` int8, ``bias_ms`` int16, ``group`` int32, ``hard`` int8, and ``counts``."""
     from safehrc.diagnosis import COLLISION, CONTACT, FREE
 
     rows = len(t)
@@ -563,6 +576,14 @@ def cut_windows(
             labels.append(FREE)
             biases.append(-1)
             groups.append(group_base + 50_000 + int(stretch_of[end]))
+    n_random = len(ends)
+    taken = set(ends)  # a hard window is not also a random one
+    rest = [c for c in candidates if c not in taken]
+    for end in hard_free(tau_ext_hat, rest, hard_share if n_event_full else 0.0, ms):
+        ends.append(end)
+        labels.append(FREE)
+        biases.append(-1)
+        groups.append(group_base + 50_000 + int(stretch_of[end]))
     n = len(ends)
     dof = tau_ext_hat.shape[1]
     windows = np.empty((n, window, dof), dtype=np.float32)
@@ -575,6 +596,7 @@ def cut_windows(
         "collision": int(np.count_nonzero(full & (label == COLLISION))),
         "contact": int(np.count_nonzero(full & (label == CONTACT))),
         "free": int(np.count_nonzero(label == FREE)),
+        "hard_free": n - n_random,
         "all_biases": n,
         "dropped": dropped,
         "weak_events": weak,
@@ -584,8 +606,28 @@ def cut_windows(
         "label": label,
         "bias_ms": bias,
         "group": np.asarray(groups, dtype=np.int32),
+        "hard": (np.arange(n) >= n_random).astype(np.int8),
         "counts": counts,
     }
+
+
+def hard_free(
+    tau_ext_hat: np.ndarray, candidates: Sequence[int], share: float, period_ms: float
+) -> list[int]:
+    """The ``share`` of free window ends (``candidates``) whose last ``HARD_FREE_PEAK_MS`` of
+    |τ̂_d| stand highest above the run's typical free level: score = max over joints of the
+    recent peak over that joint's median recent peak among the candidates. Ascending ends."""
+    take = math.ceil(share * len(candidates) - 1e-9)
+    if take <= 0:
+        return []
+    width = max(1, round(HARD_FREE_PEAK_MS / period_ms))
+    ends = np.asarray(candidates)
+    recent = np.lib.stride_tricks.sliding_window_view(np.abs(tau_ext_hat), width, axis=0)
+    peaks = recent[ends - width + 1].max(axis=-1)  # (candidates, joints)
+    typical = np.median(peaks, axis=0)
+    score = (peaks / np.maximum(typical, 1e-12)).max(axis=1)
+    order = np.argsort(-score, kind="stable")[:take]
+    return sorted(int(e) for e in ends[order])
 
 
 def _concatenate(parts: Sequence[dict[str, Any]], dof: int) -> dict[str, np.ndarray]:
@@ -594,6 +636,7 @@ def _concatenate(parts: Sequence[dict[str, Any]], dof: int) -> dict[str, np.ndar
         "label": (np.int8, (0,)),
         "bias_ms": (np.int16, (0,)),
         "group": (np.int32, (0,)),
+        "hard": (np.int8, (0,)),
         "run": (np.int32, (0,)),
     }
     out = {}

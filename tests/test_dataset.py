@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -19,6 +20,7 @@ from safehrc.train_dataset import (
     build_dataset,
     cut_windows,
     eval_scenarios,
+    hard_free,
     main,
     plan_runs,
     split_groups,
@@ -67,14 +69,35 @@ def test_windows_sit_where_the_contract_says() -> None:
     # free windows: as many as the b = L event windows (1 : 1 : 2), none touching an event
     # + 50 ms or STOPPED
     free = bias < 0
-    assert np.all(label[free] == FREE)
-    assert np.count_nonzero(free) == np.count_nonzero(bias == WINDOW)
+    hard = part["hard"] == 1
+    assert np.all(label[free] == FREE) and np.all(free[hard])
+    assert np.count_nonzero(free & ~hard) == np.count_nonzero(bias == WINDOW)
+    assert part["counts"]["hard_free"] == np.count_nonzero(hard) > 0
+    assert len(set(w[free, -1, 0].tolist())) == np.count_nonzero(free)  # no window twice
     for i in np.flatnonzero(free):
         rows = w[i, :, 0].astype(int)
         for e in events:
             lo, hi = int(float(e["onset_s"]) * 1e3), int(float(e["end_s"]) * 1e3) + 50  # type: ignore[arg-type]
             assert rows[-1] <= lo or rows[0] > hi
         assert not np.any((rows >= 15_000) & (rows < 15_010))
+
+
+def test_hard_free_windows_are_the_runs_highest_free_peaks() -> None:
+    """The hard free windows: the given share of candidates whose recent |τ̂_d| peak stands
+    highest above that joint's typical level — a joint-2 bump counts though joint 1 is louder."""
+    rows = 5000
+    tau = np.zeros((rows, 3))
+    tau[:, 0] = 10.0 + 0.01 * np.sin(np.arange(rows))  # loud but steady joint 1
+    tau[:, 1] = 0.1
+    tau[3000:3005, 1] = 0.5  # a bump on the quiet joint 2: 5× its typical level
+    tau[4000:4005, 0] = 12.0  # 1.2× on joint 1
+    candidates = list(range(299, rows, 20))
+    ends = hard_free(tau, candidates, 0.02, 1.0)
+    assert len(ends) == math.ceil(0.02 * len(candidates))
+    assert all(3000 <= e < 3005 + 20 for e in ends[:1]) and ends == sorted(ends)
+    near_bump = [e for e in candidates if 3004 <= e < 3000 + 20]  # last 20 rows hold the bump
+    assert set(near_bump) <= set(ends)
+    assert hard_free(tau, candidates, 0.0, 1.0) == []
 
 
 def test_split_keeps_groups_together_3_to_1() -> None:
@@ -136,7 +159,7 @@ def test_tiny_build_is_deterministic_and_balanced(tmp_path: Path) -> None:
     )
     assert main(config, args) == 0
     b = np.load(out, allow_pickle=False)
-    for key in ("windows", "label", "bias_ms", "group", "split"):
+    for key in ("windows", "label", "bias_ms", "group", "split", "hard"):
         np.testing.assert_array_equal(a[key], b[key])
     assert a["windows"].dtype == np.float32 and a["windows"].shape[1:] == (WINDOW, 3)
     assert a["label"].dtype == np.int8 and a["bias_ms"].dtype == np.int16
@@ -148,8 +171,9 @@ def test_tiny_build_is_deterministic_and_balanced(tmp_path: Path) -> None:
     full = a["bias_ms"] == WINDOW
     n_col = np.count_nonzero(full & (a["label"] == COLLISION))
     n_con = np.count_nonzero(full & (a["label"] == CONTACT))
-    n_free = np.count_nonzero(a["label"] == FREE)
+    n_free = np.count_nonzero((a["label"] == FREE) & (a["hard"] == 0))
     assert n_col >= 1 and n_con >= 1 and n_free == n_col + n_con
+    assert np.count_nonzero(a["hard"]) > 0 and np.all(a["label"][a["hard"] == 1] == FREE)
     # the windows are the daemon's τ̂_d: a b = L collision window holds the event
     events = {i: e for i, e in enumerate(meta["runs"][0]["events"])}
     for i in np.flatnonzero(full & (a["label"] == COLLISION)):
