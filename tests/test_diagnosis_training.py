@@ -14,7 +14,15 @@ from safehrc.diagnosis import COLLISION, CONTACT, FREE
 from safehrc.diagnosis.classifier import read_npz
 from safehrc.diagnosis.selection import relieff, select_features, spearman
 from safehrc.diagnosis.synthetic import write_synthetic_dataset
-from safehrc.diagnosis.training import model_grid
+from safehrc.diagnosis.training import (
+    CLASS_SHARES,
+    detection_gate,
+    early_windows,
+    fit_balanced,
+    load_dataset,
+    make_estimator,
+    model_grid,
+)
 
 
 @pytest.fixture(scope="module")
@@ -55,11 +63,51 @@ def test_same_data_and_seed_give_the_same_model_file(dataset: Path, tmp_path: Pa
     assert np.all(lik > 0)
     # the free row comes from free windows and is the same at every b
     np.testing.assert_allclose(lik[:, FREE], np.broadcast_to(lik[0, FREE], (30, 3)))
-    # late windows are better identified than early ones (Fig. 4.7's trend)
-    assert lik[-1, COLLISION, COLLISION] >= lik[0, COLLISION, COLLISION]
+    # a contact is better identified late than at its smooth onset (Fig. 4.7's trend); a
+    # collision is sharp from its first ms on, and the early windows teach it there
     assert lik[-1, CONTACT, CONTACT] > lik[0, CONTACT, CONTACT]
+    assert min(lik[0, COLLISION, COLLISION], lik[-1, COLLISION, COLLISION]) > 0.5
     assert meta["trained_by"].startswith("safehrc train fit --dataset")
+    assert meta["trained_by"].endswith("--early-windows visible") and meta["early_windows"]
+    # the final fit adds the visible early event windows to the training windows
+    fit, base = r["final_fit_windows"], r["training_windows"]
+    assert fit["free"] == base["free"] and fit["collision"] > base["collision"]
     assert (tmp_path / "a.npz").stat().st_size < 1_000_000
+
+
+def test_early_windows_are_the_event_windows_above_the_gate(dataset: Path) -> None:
+    ds = load_dataset(dataset)
+    gate = detection_gate(ds, 1e-3)
+    early = early_windows(ds, gate)
+    peak = np.abs(ds.windows[:, -gate["window_ms"] :, :]).max(axis=1)
+    above = (peak > np.asarray(gate["level_nm"], dtype=np.float32)).any(axis=1)
+    candidates = ds.event & (ds.bias_ms < ds.window)
+    np.testing.assert_array_equal(early, candidates & above)
+    assert early.any() and (candidates & ~above).any()  # both kinds occur in this data set
+    assert not early[ds.label == FREE].any() and not early[ds.bias_ms == ds.window].any()
+
+
+@pytest.mark.filterwarnings("ignore:Stochastic Optimizer")  # a 4-unit MLP on toy data
+def test_balanced_fit_gives_the_classes_their_shares() -> None:
+    """fit_balanced weighs each window so the classes weigh 1 : 1 : 2 whatever their counts."""
+    rng = np.random.default_rng(0)
+    y = np.array([COLLISION] * 300 + [CONTACT] * 60 + [FREE] * 40)
+    x = rng.standard_normal((y.size, 4)) + y[:, None]
+    seen: dict[str, np.ndarray] = {}
+    est = make_estimator({"family": "mlp", "hidden": 4, "activation": "relu"}, 0)
+    model = est.named_steps["model"]
+    fit = model.fit
+
+    def spy(xx: np.ndarray, yy: np.ndarray, sample_weight: np.ndarray) -> object:
+        seen["w"] = sample_weight
+        return fit(xx, yy, sample_weight=sample_weight)
+
+    model.fit = spy
+    fit_balanced(est, x, y)
+    totals = np.array([seen["w"][y == c].sum() for c in range(3)])
+    np.testing.assert_allclose(totals / totals.sum(), CLASS_SHARES)
+    lda = make_estimator({"family": "lda", "solver": "svd"}, 0)
+    assert fit_balanced(lda, x, y) is lda  # no sample weights: fitted unweighted
 
 
 def test_bad_dataset_is_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -18,12 +18,17 @@ Steps, on a data set file of the CDI contract (``safehrc train dataset``):
 4. The chosen model — the best CV score among the families that export exactly
    (``classifier.EXPORTABLE``: MLP, LDA; kNN and SVM are validated but not exportable, see
    ``classifier``), ties within ``--tie-tolerance`` going to fewer features — is refitted on
-   the whole training split; test accuracy, per-class confusion matrix and accuracy vs b
-   (Fig. 4.7) on the test split.
+   the whole training split, with ``--early-windows visible`` (default) also on the event
+   windows at b < l that pass the runtime's detection gate (``early_windows``; the
+   dissertation's b = l only: ``none``), class-balanced to 1:1:2 (``fit_balanced``); test
+   accuracy (b = l and the random free windows: the dissertation's test set), per-class
+   confusion matrix and accuracy vs b (Fig. 4.7) on the test split, and the share of the hard
+   free test windows (``train_dataset.hard_free``) it calls free.
 5. Diagnoser likelihoods p(r | C, b) (Sec. 4.4.2): confusion matrices of *out-of-fold*
    predictions on the training split (5 folds by group; each fold's model fitted on the other
    folds' training windows, predicting the fold's b-windows and free windows), Laplace-smoothed;
-   the free row is the same at every b. The test split stays untouched for the report.
+   the free row is the same at every b; each fold's model is fitted as the final one. The
+   test split stays untouched for the report.
    ``onset_lag_ms`` = per class (collision, contact), the median bias of the first non-free
    out-of-fold prediction of its events.
 6. Export (``classifier.write_npz``, byte-reproducible) + JSON report + plot of accuracy vs b.
@@ -154,6 +159,14 @@ class Dataset:
     group: NDArray[np.int32]
     split: NDArray[np.int8]
     meta: dict[str, Any]
+    hard: NDArray[np.int8] | None = None
+    """1 for the hard free windows (``train_dataset.hard_free``); None in older data sets."""
+
+    @property
+    def hard_free(self) -> NDArray[np.bool_]:
+        if self.hard is None:
+            return np.zeros(self.label.shape, dtype=bool)
+        return (self.hard == 1) & (self.label == FREE)
 
     @property
     def window(self) -> int:
@@ -193,8 +206,8 @@ def load_dataset(path: str | Path) -> Dataset:
     if w.ndim != 3 or w.shape[0] == 0:
         raise ConfigError(name, "windows", "an (N, L, n_joints) array", w.shape)
     n = w.shape[0]
-    for key in ("label", "bias_ms", "group", "split"):
-        if arrays[key].shape != (n,):
+    for key in ("label", "bias_ms", "group", "split", "hard"):
+        if key in arrays and arrays[key].shape != (n,):
             raise ConfigError(name, key, f"one entry per window ({n})", arrays[key].shape)
     try:
         meta = json.loads(str(arrays["meta"]))
@@ -215,6 +228,7 @@ def load_dataset(path: str | Path) -> Dataset:
         group=arrays["group"].astype(np.int32),
         split=arrays["split"].astype(np.int8),
         meta=meta,
+        hard=arrays["hard"].astype(np.int8) if "hard" in arrays else None,
     )
     for split, what in ((0, "train"), (1, "test")):
         present = set(np.unique(ds.label[ds.training_window & (ds.split == split)]).tolist())
@@ -332,12 +346,16 @@ def diagnoser_likelihoods(
     ds: Dataset,
     seed: int,
     log: Any,
+    fit_mask: NDArray[np.bool_] | None = None,
 ) -> dict[str, Any]:
-    """Out-of-fold confusion matrices at each b on the training split (module doc, step 5)."""
+    """Out-of-fold confusion matrices at each b on the training split (module doc, step 5);
+    each fold's model is fitted as the shipped one is, on ``fit_mask`` (default: the training
+    windows) within the other folds."""
     from sklearn.model_selection import StratifiedGroupKFold
 
     train = ds.split == 0
-    fit_rows = np.flatnonzero(train & ds.training_window)
+    mask = ds.training_window if fit_mask is None else fit_mask
+    fit_rows = np.flatnonzero(train & mask)
     cv = StratifiedGroupKFold(n_splits=LIKELIHOOD_FOLDS, shuffle=True, random_state=seed + 1)
     oof = np.full(ds.label.shape, -1, dtype=np.int64)
     for k, (fit_idx, held_idx) in enumerate(
@@ -345,7 +363,7 @@ def diagnoser_likelihoods(
     ):
         held_groups = np.unique(ds.group[fit_rows[held_idx]])
         est = make_estimator(spec, seed)
-        est.fit(x_all[fit_rows[fit_idx]], ds.label[fit_rows[fit_idx]])
+        fit_balanced(est, x_all[fit_rows[fit_idx]], ds.label[fit_rows[fit_idx]])
         predict = train & np.isin(ds.group, held_groups)
         oof[predict] = est.predict(x_all[predict])
         log(f"  likelihood fold {k + 1}/{LIKELIHOOD_FOLDS}: {int(predict.sum())} windows")
@@ -418,6 +436,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--relief-neighbors", type=int, default=10)
     parser.add_argument("--rho-max", type=float, default=0.9, help="|Spearman ρ| redundancy limit")
     parser.add_argument("--jobs", type=int, default=1, help="CV processes (results do not change)")
+    parser.add_argument(
+        "--early-windows",
+        choices=("visible", "none"),
+        default="visible",
+        help="final fit: add event windows at b < l above the detection gate (visible, "
+        "default) or train on b = l only as the dissertation (none)",
+    )
 
 
 def _trained_by(args: argparse.Namespace) -> str:
@@ -426,6 +451,7 @@ def _trained_by(args: argparse.Namespace) -> str:
     parts += [f"--folds {args.folds}", f"--seed {args.seed}", f"--feature-set {args.feature_set}"]
     parts += [f"--tie-tolerance {args.tie_tolerance:g}", f"--relief-samples {args.relief_samples}"]
     parts += [f"--relief-neighbors {args.relief_neighbors}", f"--rho-max {args.rho_max:g}"]
+    parts += [f"--early-windows {args.early_windows}"]
     return " ".join(parts)
 
 
@@ -488,7 +514,8 @@ def _fit(args: argparse.Namespace, log: Any) -> dict[str, Any]:
         raise ConfigError(ds.path, "windows", "finite τ̂_d samples", "NaN/inf in some window")
 
     train = (ds.split == 0) & ds.training_window
-    test = (ds.split == 1) & ds.training_window
+    test = (ds.split == 1) & ds.training_window & ~ds.hard_free  # SPEC's test set
+    hard_test = (ds.split == 1) & ds.hard_free
     x_train, y_train, g_train = x_all[train], ds.label[train], ds.group[train]
     counts = {c: int(np.sum(y_train == i)) for i, c in enumerate(CLASSES)}
     log(f"training windows: {counts}; test windows: {int(test.sum())}")
@@ -524,9 +551,17 @@ def _fit(args: argparse.Namespace, log: Any) -> dict[str, Any]:
     log(f"chosen: {describe(spec)} on {fs} (CV {cv_score * 100:.2f} %)")
 
     cols = columns[fs]
+    gate = detection_gate(ds, period_s)
+    fit_mask = ds.training_window.copy()
+    if args.early_windows == "visible":
+        fit_mask |= early_windows(ds, gate)
+    fit_rows = (ds.split == 0) & fit_mask
+    fit_counts = {c: int(np.sum(ds.label[fit_rows] == i)) for i, c in enumerate(CLASSES)}
+    log(f"final fit ({args.early_windows} early windows): {fit_counts}")
     est = make_estimator(spec, args.seed)
-    est.fit(x_train[:, cols], y_train)
+    fit_balanced(est, x_all[fit_rows][:, cols], ds.label[fit_rows])
     test_pred = est.predict(x_all[test][:, cols])
+    hard_ok = est.predict(x_all[hard_test][:, cols]) == FREE if hard_test.any() else None
     test_conf = confusion(ds.label[test], test_pred)
     b_rows = (ds.split == 1) & ds.event
     b_pred = est.predict(x_all[b_rows][:, cols])
@@ -534,7 +569,7 @@ def _fit(args: argparse.Namespace, log: Any) -> dict[str, Any]:
     curve = accuracy_vs_bias(b_pred, ds, b_rows, test_pred[ds.label[test] == FREE])
 
     log("diagnoser likelihoods (out-of-fold on the training split):")
-    lik = diagnoser_likelihoods(spec, x_all[:, cols], ds, args.seed, log)
+    lik = diagnoser_likelihoods(spec, x_all[:, cols], ds, args.seed, log, fit_mask)
     prior = np.array([counts[c] for c in CLASSES], dtype=np.float64)
     prior /= prior.sum()
     test_pred_all = np.full(ds.label.shape, -1, dtype=np.int64)
@@ -568,7 +603,8 @@ def _fit(args: argparse.Namespace, log: Any) -> dict[str, Any]:
             "measured_on": f"out-of-fold predictions ({LIKELIHOOD_FOLDS} folds by group) on the "
             "training split's b-windows and free windows; Laplace α = 1",
         },
-        "gate": detection_gate(ds, period_s),
+        "gate": gate,
+        "early_windows": args.early_windows,
         "cv_accuracy": cv_score,
         "test_accuracy": float(np.trace(test_conf) / test_conf.sum()),
         "dataset_sha256": ds.sha256,
@@ -587,6 +623,7 @@ def _fit(args: argparse.Namespace, log: Any) -> dict[str, Any]:
         "dataset_sha256": ds.sha256,
         "windows": int(ds.label.size),
         "training_windows": counts,
+        "final_fit_windows": fit_counts,
         "test_windows": {c: int(np.sum(ds.label[test] == i)) for i, c in enumerate(CLASSES)},
         "selection": sel.report(),
         "feature_sets": {k: len(v) for k, v in sets.items()},
@@ -598,6 +635,8 @@ def _fit(args: argparse.Namespace, log: Any) -> dict[str, Any]:
             "confusion_counts": test_conf.tolist(),
             "confusion_row_normalised": row_norm.tolist(),
             "per_class_accuracy": {c: float(row_norm[i, i]) for i, c in enumerate(CLASSES)},
+            "hard_free_windows": int(hard_test.sum()),
+            "hard_free_accuracy": float(np.mean(hard_ok)) if hard_ok is not None else None,
         },
         "accuracy_vs_bias": curve,
         "diagnoser": {
@@ -627,7 +666,7 @@ def detection_gate(ds: Dataset, period_s: float) -> dict[str, Any]:
     it the prediction is free, as a threshold detector would say (measured on held-out
     replays: false alarms 254 → 0 at equal event accuracy, README "CDI")."""
     width = max(1, round(GATE_WINDOW_MS * 1e-3 / period_s))
-    free = (ds.label == FREE) & (ds.split == 0)
+    free = (ds.label == FREE) & (ds.split == 0) & ~ds.hard_free  # a quantile of free motion
     peaks = np.abs(ds.windows[free][:, -width:, :]).max(axis=1)
     level = np.quantile(peaks.astype(np.float64), GATE_QUANTILE, axis=0)
     return {
@@ -725,3 +764,34 @@ def _plot_accuracy(report: dict[str, Any], path: str) -> None:
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=120)
     plt.close(fig)
+
+
+CLASS_SHARES = (0.25, 0.25, 0.5)
+"""Class totals of a balanced fit: collision : contact : free = 1 : 1 : 2 (SPEC §3)."""
+
+
+def early_windows(ds: Dataset, gate: dict[str, Any]) -> NDArray[np.bool_]:
+    """Event windows at b < l that the runtime would classify: some joint's |τ̂_d| peak over
+    the last ``gate["window_ms"]`` exceeds the gate's level (``runtime.CdiRuntime``). The
+    dissertation trains on b = l only (SPEC §3), so the first 10–150 ms of an event — where
+    the online diagnoser decides — are extrapolation for its classifier; with these windows
+    it learns them (README "CDI": measured on held-out replays)."""
+    width = max(1, round(float(gate["window_ms"]) * 1e-3 / float(ds.meta.get("period_s", 1e-3))))
+    level = np.asarray(gate["level_nm"], dtype=np.float32)
+    peak = np.abs(ds.windows[:, -width:, :]).max(axis=1)
+    visible = (peak > level).any(axis=1)
+    return ds.event & (ds.bias_ms < ds.window) & visible
+
+
+def fit_balanced(est: Any, x: FloatArray, y: NDArray[np.integer]) -> Any:
+    """Fit a ``make_estimator`` pipeline with per-window weights that give the classes the
+    ``CLASS_SHARES`` totals (early windows multiply the event windows ~10×); a model without
+    sample weights (LDA) is fitted unweighted."""
+    import inspect
+
+    model = est.named_steps["model"]
+    counts = np.bincount(np.asarray(y, dtype=np.intp), minlength=3).astype(np.float64)
+    if "sample_weight" not in inspect.signature(model.fit).parameters or np.any(counts == 0):
+        return est.fit(x, y)
+    share = np.asarray(CLASS_SHARES) / (counts / counts.sum())
+    return est.fit(x, y, model__sample_weight=share[np.asarray(y, dtype=np.intp)])
