@@ -70,6 +70,12 @@ def _build_parser() -> argparse.ArgumentParser:
     p.add_argument("--config", default=DEFAULT_CONFIG)
     p.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
     p.add_argument("--out", default=None, help="write summary.json and events.jsonl here")
+    p.add_argument(
+        "--latch-file",
+        default=None,
+        help="keep STOPPED/FAULT across restarts in this file (the service: "
+        "/var/lib/safehrc/latch.json); a latched or unclean previous run starts in FAULT",
+    )
     p.set_defaults(handler=_cmd_run)
 
     p = sub.add_parser("plant", help="the simulated drives + plant as a realtime process")
@@ -235,6 +241,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         duration_s=args.duration,
         out_dir=Path(args.out) if args.out else None,
         log=lambda m: print(m, file=sys.stderr, flush=True),
+        latch_file=Path(args.latch_file) if args.latch_file else None,
     )
     print(json.dumps(result["loop"]["compute_us"]), file=sys.stderr)
     return EXIT_FAULT if result["mode"] == "FAULT" else EXIT_OK

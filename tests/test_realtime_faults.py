@@ -11,8 +11,6 @@ simulated plant serving from a thread, at 50 Hz (a 20 ms period leaves the norma
 
 from __future__ import annotations
 
-import dataclasses
-import itertools
 import time
 
 import numpy as np
@@ -24,33 +22,16 @@ from safehrc.runtime import daemon as daemon_module
 from safehrc.runtime.clock import RealtimeClock
 from safehrc.runtime.daemon import Daemon, Mode
 from safehrc.sim_plant.plant import SimulatedPlant
-from safehrc.sim_plant.scenario import FaultSpec, load_scenario
+from safehrc.sim_plant.scenario import FaultSpec
+from tests.inprocess import RATE_HZ, serving_plant, skeleton_scenario, slow_realtime_config
 
-RATE_HZ = 50.0
 T = 1.0 / RATE_HZ
 LIMIT = 5  # overrun_limit
 STALL_FROM = 40  # estimator call at which the stall starts (the arm is NOMINAL by then)
-_channels = itertools.count()
 
 
 def _config() -> DaemonConfig:
-    config = load_config(PROJECT_ROOT / "config/planar3.yaml")
-    channel = f"safehrc-stall-{next(_channels)}"
-    return dataclasses.replace(
-        config,
-        bus=dataclasses.replace(config.bus, interface="virtual", channel=channel),
-        joints=tuple(dataclasses.replace(j, channel=None) for j in config.joints),
-        loop=dataclasses.replace(
-            config.loop, clock="realtime", rate_hz=RATE_HZ, sync="loop", read_deadline_us=10_000.0
-        ),
-        supervisor=dataclasses.replace(config.supervisor, tpdo_hold_cycles=10, overrun_limit=LIMIT),
-        # gains for a 20 ms period, as the VM's realtime smoke (the ISMO, the super-twisting
-        # and the CDI model are designed for T = 1 ms)
-        controller=dataclasses.replace(config.controller, kind="pd", kp=4.0, kd=3.0),
-        observer=dataclasses.replace(config.observer, kind="finite_difference"),
-        cdi=dataclasses.replace(config.cdi, enabled=False),
-        constraints=dataclasses.replace(config.constraints, linear=(), cartesian=()),
-    )
+    return slow_realtime_config(tpdo_hold_cycles=10, overrun_limit=LIMIT)
 
 
 def _run(
@@ -76,25 +57,15 @@ def _run(
             self.inner.update(q, tau)
 
     monkeypatch.setattr(daemon_module, "make_estimator", lambda c, m: Stalling(real(c, m)))
-    scenario = load_scenario(PROJECT_ROOT / "config/scenarios/skeleton-faults.yaml", 3, [1, 2, 3])
-    scenario = dataclasses.replace(scenario, duration_s=3.0, faults=faults)
-    with (
-        open_buses(config, receive_own_messages=False) as plant_buses,
-        open_buses(config) as daemon_buses,
-    ):
-        plant = SimulatedPlant(config, scenario, plant_buses, truth_capacity=1000)
-        plant.boot()
-        plant.start_background()
-        try:
-            clock = RealtimeClock(config.period_s, config.loop.read_deadline_us * 1e-6, "loop")
-            daemon = Daemon(config, daemon_buses, clock, record_capacity=1000)
-            daemon.configure()
-            daemon.activate()
-            while daemon.t < 2.0:
-                daemon.step()
-            daemon.shutdown()
-        finally:
-            plant.stop_background()
+    scenario = skeleton_scenario(3.0, faults=faults)
+    with serving_plant(config, scenario) as plant, open_buses(config) as daemon_buses:
+        clock = RealtimeClock(config.period_s, config.loop.read_deadline_us * 1e-6, "loop")
+        daemon = Daemon(config, daemon_buses, clock, record_capacity=1000)
+        daemon.configure()
+        daemon.activate()
+        while daemon.t < 2.0:
+            daemon.step()
+        daemon.shutdown()
     return daemon, plant
 
 
@@ -165,9 +136,8 @@ def test_lockstep_refuses_delayed_tpdos_with_a_config_error(tmp_path):
     from safehrc.simulate import run_simulation
 
     config = load_config(PROJECT_ROOT / "config/planar3.yaml")
-    scenario = load_scenario(PROJECT_ROOT / "config/scenarios/skeleton-faults.yaml", 3, [1, 2, 3])
     delay = FaultSpec(kind="delay_tpdo", node=2, start_s=0.1, duration_s=0.01, cycles=1)
-    scenario = dataclasses.replace(scenario, duration_s=0.2, faults=(delay,))
+    scenario = skeleton_scenario(0.2, faults=(delay,))
     with pytest.raises(ConfigError, match=r"faults\[0\]\.kind: expected a fault lockstep can run"):
         run_simulation(config, scenario, tmp_path, plots=False)
     assert not any(tmp_path.iterdir())  # refused before anything ran

@@ -11,6 +11,11 @@ systemd must not time the start out and restart it into the same fault. ``STATUS
 mode change (``"NOMINAL, cycle 12345"``). ``WATCHDOG=1`` is paced from each completed cycle,
 FAULT included: the watchdog guards the cycle's liveness, not the arm's state. ``STOPPING=1``
 before the shutdown ramp (after the emergency stop on an exception).
+
+Latch (``latch_file``, ``safehrc run --latch-file``; runtime/latch.py): a STOPPED or FAULT,
+or a run that never stopped cleanly, brings the next start up in FAULT (``restart_latched``)
+until an operator reset — a crash or a watchdog kill followed by ``Restart=on-failure`` does not
+put the arm back into its task by itself.
 """
 
 from __future__ import annotations
@@ -29,8 +34,10 @@ from safehrc.config import DaemonConfig
 from safehrc.drivers.bus import open_buses
 from safehrc.runtime.clock import RealtimeClock
 from safehrc.runtime.daemon import Daemon, Mode
+from safehrc.runtime.latch import LATCHED_STATES, Latch, describe
 from safehrc.runtime.notify import Notifier, WatchdogPacer
 from safehrc.runtime.realtime import apply_realtime, reset_scheduler, restore_gc
+from safehrc.runtime.supervisor import Fault
 from safehrc.telemetry import telemetry_service
 
 FLIGHT_RECORDER_CYCLES = 2000
@@ -48,8 +55,11 @@ def run_daemon(
     duration_s: float | None = None,
     out_dir: Path | None = None,
     log: Callable[[str], None] = print,
+    latch_file: Path | None = None,
 ) -> dict[str, Any]:
     """Configure, activate, cycle until stopped, shut down; returns the daemon's summary."""
+    latch = Latch(latch_file)
+    left = latch.previous()  # before anything moves: what the last run left
     duration = duration_s if duration_s is not None else config.loop.duration_s
     notifier = Notifier()
     pacer = WatchdogPacer(notifier)
@@ -66,6 +76,11 @@ def run_daemon(
             log(f"realtime {report.setting}: {'ok' if report.ok else 'REFUSED'} ({report.detail})")
         notifier.status(f"{daemon.mode.name}, activating")
         daemon.activate()
+        if left is not None:
+            daemon.latch_fault(Fault("restart_latched", describe(left)))
+            latch.latched("FAULT", "restart_latched", describe(left))
+        else:
+            latch.running()
         mode = daemon.mode
         ready = False
         first_slot = clock.next_deadline  # the first cycle's deadline (set by activate)
@@ -78,14 +93,17 @@ def run_daemon(
                 if daemon.link.cycle == warm_cycles:  # once: RSS after the warm-up
                     rss["warm_kb"] = rss_kb()
                 if daemon.mode is not mode:
+                    _persist(latch, daemon, mode)
                     mode = daemon.mode
                     notifier.status(f"{mode.name}, cycle {daemon.link.cycle}")
                     if not ready and mode in (Mode.NOMINAL, Mode.FAULT):
                         notifier.ready()
                         ready = True
-        except BaseException:
+        except BaseException as exc:
             daemon.emergency_stop()  # safe state first, then tell systemd
             notifier.stopping()
+            if not isinstance(exc, KeyboardInterrupt):  # a second signal is an operator's stop
+                latch.latched("FAULT", "crash", f"{type(exc).__name__}: {exc}")
             raise
         finally:
             reset_scheduler()
@@ -101,6 +119,8 @@ def run_daemon(
         notifier.stopping()
         notifier.status(f"STOPPING from {mode_at_stop}, cycle {daemon.link.cycle}")
         daemon.shutdown()
+        if mode_at_stop not in LATCHED_STATES:
+            latch.clear()  # else it stays: a stop clears nothing
         summary = daemon.summary()
         summary["mode"] = mode_at_stop  # what the cycle was doing when asked to stop
         summary["timing"] = timing
@@ -121,6 +141,16 @@ def run_daemon(
                 fh.write(json.dumps(event, separators=(",", ":")) + "\n")
         np.savez_compressed(out_dir / "flight.npz", **daemon.recorder.arrays())
     return summary
+
+
+def _persist(latch: Latch, daemon: Daemon, before: Mode) -> None:
+    """The latch file after a mode change (at mode changes only, never per cycle)."""
+    now = daemon.mode
+    if now.name in LATCHED_STATES:
+        fault = daemon.last_fault if now is Mode.FAULT else None
+        latch.latched(now.name, fault.kind if fault else None, fault.message if fault else "")
+    elif before.name in LATCHED_STATES:
+        latch.running()  # an accepted reset
 
 
 def rss_kb() -> int:

@@ -16,6 +16,8 @@ non_finite           non-finite velocity estimate or torque command             
 overrun_streak       ``overrun_limit`` consecutive overruns                            20 cycles
 constraint_violation measured ωᵀq + ω̄ > ``constraint_tolerance_rad`` (H, beyond δ)      at once
 config_changed       the config, URDF, DCF or CDI model file changed (checked 1/s)      ≤ 1 s
+restart_latched      at start: the latch file (``run --latch-file``) holds a STOPPED,    at start
+                     FAULT or an unclean end of the previous run (runtime/latch.py)
 ==================== ================================================================ ========
 """
 
