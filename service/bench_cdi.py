@@ -189,15 +189,18 @@ def aggregate(per_run: Sequence[dict[str, Any]], period_s: float) -> dict[str, A
     delays = [e["delay_ms"] for e in correct]
     free_min = sum(m["free_minutes"] for m in per_run)
     alarms = sum(m["false_alarms"] for m in per_run)
-    by_class: dict[str, dict[str, int]] = {}
+    by_class: dict[str, dict[str, Any]] = {}
     for kind in ("collision", "contact"):
         mine = [e for e in events if e["truth"] == kind]
+        mine_delays = [e["delay_ms"] for e in mine if e["decision"] == kind]
         by_class[kind] = {
             "events": len(mine),
             "correct": sum(e["decision"] == kind for e in mine),
             "as_collision": sum(e["decision"] == "collision" for e in mine),
             "as_contact": sum(e["decision"] == "contact" for e in mine),
             "missed": sum(e["decision"] == "free" for e in mine),
+            "delay_ms_median": float(np.median(mine_delays)) if mine_delays else None,
+            "delay_ms_p95": float(np.percentile(mine_delays, 95)) if mine_delays else None,
         }
     return {
         "events": len(events),
@@ -446,6 +449,12 @@ def print_table(figures: dict[str, Any], log: Callable[[str], None]) -> None:
             f"{c['correct']:>4}/{c['events']:<3} {k['correct']:>4}/{k['events']:<3} "
             f"{_fmt(h['delay_ms_median']):>7} {_fmt(h['delay_ms_p95']):>7} {_fmt(rate):>9}"
         )
+        for kind, per in (("collisions", c), ("contacts", k)):
+            log(
+                f"{'':22}{kind}: as collision {per['as_collision']}, as contact "
+                f"{per['as_contact']}, missed {per['missed']}; delay median "
+                f"{_fmt(per.get('delay_ms_median'))} / p95 {_fmt(per.get('delay_ms_p95'))} ms"
+            )
     up = figures["compute_us"]["update"]
     log(f"CDI compute per cycle (features + forward + diagnoser): p50 {up['p50_us']:.1f} µs, "
         f"p99 {up['p99_us']:.1f} µs ({figures['compute_us']['policy']})")  # fmt: skip

@@ -44,6 +44,8 @@ def test_events_are_judged_by_their_first_non_free_decision_before_the_end() -> 
     pooled = aggregate([m, m], T)
     assert pooled["events"] == 8 and pooled["correct"] == 2 and pooled["false_alarms"] == 4
     assert pooled["by_class"]["contact"]["as_collision"] == 2
+    assert pooled["by_class"]["collision"]["delay_ms_median"] == 14.0  # per class, correct only
+    assert pooled["by_class"]["contact"]["delay_ms_median"] is None
 
 
 def test_threshold_baseline_needs_the_dwell_for_contact_and_not_for_collision() -> None:
