@@ -166,3 +166,29 @@ def test_selected_subset_and_reset(backend: str) -> None:
             inc.push(x)
         full = dict(zip(feature_names(2), batch_features(sig[None, 400:700], FS)[0], strict=True))
         np.testing.assert_allclose(inc.compute(), [full[n] for n in sel], rtol=1e-9, atol=1e-12)
+
+
+def test_the_sorted_window_stays_sorted_through_ties_nan_and_quantized_values() -> None:
+    """The jit median's sorted copy of the window (``features_jit.replace_sorted``) equals a
+    fresh sort of the window after every push: quantized values (many ties), steps, a NaN that
+    enters and leaves (sorted as +inf on both sides), more than l pushes."""
+    from safehrc.diagnosis.features_jit import replace_sorted
+
+    rng = np.random.default_rng(11)
+    window = 40
+    ring = np.zeros(window)
+    ordered = np.zeros(window)
+    values = np.round(rng.standard_normal(600) * 2) / 2  # steps of 0.5: ties everywhere
+    values[100:110] = 7.0
+    values[250] = np.nan
+    for k, x in enumerate(values):
+        replace_sorted(ordered, ring[k % window], x)
+        ring[k % window] = x
+        np.testing.assert_array_equal(ordered, np.sort(np.where(np.isnan(ring), np.inf, ring)))
+    # and the median of IncrementalFeatures (jit) is numpy's on a NaN-free quantized signal
+    sig = np.round(rng.standard_normal((1500, 2)) * 4) / 4
+    inc = IncrementalFeatures(["j1.median", "j2.median"], 2, L, FS, backend="jit")
+    for t, x in enumerate(sig):
+        inc.push(x)
+        if inc.full and t % 37 == 0:
+            np.testing.assert_array_equal(inc.compute(), np.median(sig[t - L + 1 : t + 1], axis=0))

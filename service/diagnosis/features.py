@@ -307,7 +307,7 @@ class IncrementalFeatures:
         self._low = np.zeros((n, len(SUB_BANDS_HZ)))
         self._spectral_rows: list[list[float]] = [[0.0] * n for _ in range(10)]
         self._x = np.zeros(n)
-        self._scratch = np.zeros(L)
+        self._ordered = np.zeros((n, L))  # each joint's window sorted (the jit median)
         self._jit: Any = None
         if backend == "jit":
             from safehrc.diagnosis import features_jit
@@ -326,6 +326,7 @@ class IncrementalFeatures:
     def reset(self) -> None:
         """Forget the window (e.g. after an operator reset)."""
         self._ring.fill(0.0)
+        self._ordered.fill(0.0)  # the sorted copy of the all-zero ring
         self._c.fill(0.0)
         self._pos = 0
         self._count = 0
@@ -348,6 +349,8 @@ class IncrementalFeatures:
                 self.spec.scale,
                 self._twiddle,
                 self._sliding and self._need_spectrum,
+                self._ordered,
+                self._need_median,
             )
             self._pos = p + 1 if p + 1 < self.window else 0
             if self._count < self.window:
@@ -430,7 +433,7 @@ class IncrementalFeatures:
             lows[1],
             self._need_median,
             self._need_spectrum,
-            self._scratch,
+            self._ordered,
             self._table,
         )
 

@@ -31,9 +31,12 @@ def push_sample(
     scale: np.ndarray,
     twiddle: np.ndarray,
     sliding: bool,
+    ordered: np.ndarray,
+    keep_ordered: bool,
 ) -> None:  # pragma: no cover - compiled
     """Write sample x (n,) at ring[:, pos] and ring[:, pos + l]; with ``sliding`` update the
-    scaled spectrum first: C_k ← (C_k + s_k (x − x_oldest)) e^{j2πk/l}."""
+    scaled spectrum first: C_k ← (C_k + s_k (x − x_oldest)) e^{j2πk/l}; with ``keep_ordered``
+    replace the oldest sample by x in each joint's sorted copy of the window (``ordered``)."""
     n, m = c.shape
     for j in range(n):
         xj = x[j]
@@ -41,8 +44,37 @@ def push_sample(
             dj = xj - ring[j, pos]
             for k in range(m):
                 c[j, k] = (c[j, k] + scale[k] * dj) * twiddle[k]
+        if keep_ordered:
+            replace_sorted(ordered[j], ring[j, pos], xj)
         ring[j, pos] = xj
         ring[j, pos + window] = xj
+
+
+@njit(cache=True, nogil=True)
+def _key(x: float) -> float:  # pragma: no cover - compiled
+    """Sort key: NaN sorts as +inf, so insertions and removals agree on its place."""
+    return x if x == x else np.inf
+
+
+@njit(cache=True, nogil=True)
+def replace_sorted(a: np.ndarray, old: float, new: float) -> None:  # pragma: no cover
+    """In the ascending array a (which holds ``old``), replace one ``old`` by ``new`` and keep
+    it sorted: a binary search and a shift of the elements between — O(log l + distance)
+    instead of the O(l log l) sort of the window each cycle (the median's cost: ≈ 10 µs per
+    joint at l = 300 here)."""
+    o = _key(old)
+    nw = _key(new)
+    i = np.searchsorted(a, o)
+    last = a.shape[0] - 1
+    if nw >= o:
+        while i < last and a[i + 1] < nw:
+            a[i] = a[i + 1]
+            i += 1
+    else:
+        while i > 0 and a[i - 1] > nw:
+            a[i] = a[i - 1]
+            i -= 1
+    a[i] = nw
 
 
 @njit(cache=True, nogil=True)
@@ -57,11 +89,12 @@ def window_features(
     low20: int,
     need_median: bool,
     need_spectrum: bool,
-    scratch: np.ndarray,
+    ordered: np.ndarray,
     table: np.ndarray,
 ) -> None:  # pragma: no cover - compiled
     """All 18 features of each joint's window ring[j, pos:pos+l] (and of the scaled spectrum
-    c) into table (18, n); the median and the spectral rows only when asked for."""
+    c) into table (18, n); the median (from ``ordered``, the sorted window that
+    ``push_sample`` keeps) and the spectral rows only when asked for."""
     n = ring.shape[0]
     half = window // 2
     inv_l = 1.0 / window
@@ -103,10 +136,7 @@ def window_features(
             table[2, j] = 0.0
             table[3, j] = 0.0
         if need_median:
-            for i in range(window):
-                scratch[i] = ring[j, pos + i]
-            scratch.sort()
-            table[4, j] = 0.5 * (scratch[half - 1] + scratch[half])
+            table[4, j] = 0.5 * (ordered[j, half - 1] + ordered[j, half])
         table[5, j] = amax - amin
         table[6, j] = amax - mean
         table[7, j] = 0.5 * math.log10((h2 + _TINY) / (h1 + _TINY))
