@@ -40,10 +40,10 @@ supervisor: {tpdo_hold_cycles: 3, overrun_limit: 20}
 cdi:                                              # SPEC §3: trained by `safehrc train` (README)
   enabled: true
   model: config/cdi_model.npz
-  rule: vote                                      # Algorithm 1 over the last s predictions;
-  s: 10                                           # bayes = the posterior (4.6): more false
-  collision_votes: 8                              # alarms and missed collisions on held-out
-  contact_votes: 4                                # replays (README, CDI)
+  rule: vote                                      # Algorithm 1 over the last s predictions
+  s: 5                                            # (the dissertation's 5, 4/2; s = 10, 8/4
+  collision_votes: 4                              # and bayes measured no better on the tuning
+  contact_votes: 2                                # replays, README "CDI")
   gate: true                                      # classify only above free motion's τ̂_d level
 reaction:                                         # SPEC §3 reaction modes (control/reaction.py)
   collision: stop                                 # hold the position at detection until a reset
