@@ -146,3 +146,34 @@ def test_smc_is_linear_inside_its_boundary_layer_and_saturates_outside():
     smc2 = SlidingModeController(UnitMass(), with_ff)
     tau = smc2.torque(zero, zero, zero, zero, zero, np.array([3.0]))
     assert tau[0] == pytest.approx(-3.0)
+
+
+@pytest.mark.parametrize("sqrt_layer", [0.0, 1e-3])
+def test_the_compiled_law_is_the_numpy_law_bit_for_bit(sqrt_layer: float) -> None:
+    """The jit kernels (control/super_twisting_jit.py) against the numpy path on the planar
+    arm: random states and references, a saturating torque limit (anti-windup on both sides of
+    the limit), ‖σ‖ inside and outside σ0, with and without τ̂_d feed-forward."""
+    from safehrc.models.loader import load_robot_model
+
+    model = load_robot_model("planar3", None)
+    params = dataclasses.replace(SuperTwistingConfig(), sqrt_layer=sqrt_layer)
+    limit = np.array([30.0, 20.0, 10.0])
+    jit = SuperTwistingController(model, params, T, limit, backend="jit")
+    ref = SuperTwistingController(model, params, T, limit, backend="numpy")
+    rng = np.random.default_rng(4)
+    saturated = 0
+    for k in range(3000):
+        scale = 0.001 if k % 3 else 0.5  # σ inside and outside σ0
+        q, dq = rng.uniform(-1, 1, 3), rng.uniform(-2, 2, 3)
+        q_r, dq_r = q + scale * rng.standard_normal(3), dq + scale * rng.standard_normal(3)
+        ddq_r = rng.standard_normal(3)
+        tau_ext = rng.standard_normal(3) if k % 2 else None
+        a = jit.torque(q, dq, q_r, dq_r, ddq_r, tau_ext).copy()
+        b = ref.torque(q, dq, q_r, dq_r, ddq_r, tau_ext)
+        np.testing.assert_array_equal(a, b)
+        for name in ("sigma", "gamma", "integral", "saturated"):
+            np.testing.assert_array_equal(getattr(jit, name), getattr(ref, name))
+        saturated += int(ref.saturated.any())
+    assert saturated > 0  # the anti-windup branch was exercised
+    with pytest.raises(ValueError, match="backend"):
+        SuperTwistingController(model, params, T, limit, backend="fortran")

@@ -68,7 +68,10 @@ class SuperTwistingController:
         period_s: float,
         torque_limit: np.ndarray,
         friction: FrictionModel | None = None,
+        backend: str = "jit",
     ) -> None:
+        if backend not in ("jit", "numpy"):
+            raise ValueError(f"backend must be 'jit' or 'numpy', got {backend!r}")
         n = model.dof
         self.model = model
         self.params = params
@@ -86,6 +89,14 @@ class SuperTwistingController:
         self._u = np.zeros(n)
         self._acc = np.zeros(n)
         self._f = np.zeros(n)
+        self._jit = None
+        if backend == "jit":  # compiled (or loaded from the cache) now, never in a cycle
+            from safehrc.control import super_twisting_jit
+
+            self._jit = super_twisting_jit
+            z = np.zeros(n)
+            self._law(z, z, z, z, z)
+            self._advance()
         self.reset()
 
     def reset(self) -> None:
@@ -105,6 +116,20 @@ class SuperTwistingController:
         tau_ext: np.ndarray | None = None,
     ) -> np.ndarray:
         p = self.params
+        if self._jit is not None:
+            self._law(q, dq, q_r, dq_r, ddq_r)
+            computed_torque(
+                self.model,
+                q,
+                dq,
+                self._acc,
+                self.tau,
+                self.friction,
+                self._f,
+                tau_ext if p.feedforward_tau_ext else None,
+            )
+            self._advance()
+            return self.tau
         np.subtract(q, q_r, out=self._e)
         np.subtract(dq, dq_r, out=self._de)
         np.multiply(self._e, p.c, out=self.sigma)
@@ -148,3 +173,45 @@ class SuperTwistingController:
             step[frozen] = 0.0
         self.integral += step
         return self.tau
+
+    # ---------------------------------------------------------------- compiled path
+    def _law(
+        self, q: np.ndarray, dq: np.ndarray, q_r: np.ndarray, dq_r: np.ndarray, ddq_r: np.ndarray
+    ) -> None:
+        p = self.params
+        assert self._jit is not None
+        self._jit.sliding_law(
+            np.asarray(q, dtype=np.float64),
+            np.asarray(dq, dtype=np.float64),
+            np.asarray(q_r, dtype=np.float64),
+            np.asarray(dq_r, dtype=np.float64),
+            np.asarray(ddq_r, dtype=np.float64),
+            float(p.c),
+            float(p.alpha),
+            float(p.sqrt_layer),
+            self.gamma,
+            self.integral,
+            self.sigma,
+            self._sgn,
+            self._acc,
+        )
+
+    def _advance(self) -> None:
+        p = self.params
+        assert self._jit is not None
+        self._jit.advance(
+            self.tau,
+            self.torque_limit,
+            self.sigma,
+            self._sgn,
+            self.gamma,
+            self.integral,
+            self.saturated,
+            bool(p.anti_windup),
+            float(p.rho),
+            float(p.sigma0),
+            float(p.kappa),
+            float(p.gamma_min),
+            float(p.gamma_max),
+            self.period_s,
+        )
