@@ -149,3 +149,20 @@ def test_records_read_back_and_an_unreadable_file_fails_closed(tmp_path: Path) -
     off.latched("FAULT", "x", "y")
     assert off.previous() is None
     assert sorted(p.name for p in tmp_path.iterdir()) == []
+
+
+def test_a_latch_file_that_cannot_be_written_is_bad_input_before_any_bus(tmp_path: Path) -> None:
+    from safehrc.errors import ConfigError
+
+    blocker = tmp_path / "not-a-dir"
+    blocker.write_text("")
+    with pytest.raises(ConfigError, match="a writable latch file"):
+        Latch(blocker / "latch.json").check()
+    with pytest.raises(ConfigError, match="a writable latch file"):
+        run_daemon(
+            slow_realtime_config(),
+            threading.Event(),
+            duration_s=0.1,
+            log=lambda _m: None,
+            latch_file=blocker / "latch.json",
+        )

@@ -34,6 +34,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from safehrc.errors import ConfigError
+
 RUNNING = "running"
 LATCHED_STATES = ("STOPPED", "FAULT")
 
@@ -55,6 +57,21 @@ class Latch:
         except (OSError, ValueError) as exc:
             return {"state": "unreadable", "fault": None, "message": f"{self.path}: {exc}"}
         return record
+
+    def check(self) -> None:
+        """ConfigError unless the latch file can be written (checked at start, before any bus:
+        a latch that could not be kept is bad input, exit 2)."""
+        if self.path is None:
+            return
+        tmp = self.path.with_name(self.path.name + ".tmp")
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            with tmp.open("w", encoding="utf-8"):
+                pass
+            tmp.unlink()
+        except OSError as exc:
+            expected = "a writable latch file (--latch-file)"
+            raise ConfigError(str(self.path), "", expected, str(exc)) from None
 
     def running(self) -> None:
         self._write({"state": RUNNING, "fault": None, "message": ""})
@@ -95,7 +112,7 @@ def describe(record: dict[str, Any]) -> str:
             "stop cleanly (crash, kill or power loss); operator reset required"
         )
     if state in LATCHED_STATES:
-        cause = f"{record.get('fault')}: {record.get('message')}" if record.get("fault") else ""
-        return f"the previous run left {state} ({cause or 'collision stop'}, since {since}); "\
-            "operator reset required"  # fmt: skip
+        fault = record.get("fault")
+        cause = f"{fault}: {record.get('message')}" if fault else "collision stop"
+        return f"the previous run left {state} ({cause}, since {since}); operator reset required"
     return f"latch file unreadable ({record.get('message')}); operator reset required"

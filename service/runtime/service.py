@@ -59,6 +59,7 @@ def run_daemon(
 ) -> dict[str, Any]:
     """Configure, activate, cycle until stopped, shut down; returns the daemon's summary."""
     latch = Latch(latch_file)
+    latch.check()
     left = latch.previous()  # before anything moves: what the last run left
     duration = duration_s if duration_s is not None else config.loop.duration_s
     notifier = Notifier()
@@ -103,7 +104,10 @@ def run_daemon(
             daemon.emergency_stop()  # safe state first, then tell systemd
             notifier.stopping()
             if not isinstance(exc, KeyboardInterrupt):  # a second signal is an operator's stop
-                latch.latched("FAULT", "crash", f"{type(exc).__name__}: {exc}")
+                try:
+                    latch.latched("FAULT", "crash", f"{type(exc).__name__}: {exc}")
+                except OSError as latch_error:  # the original exception is the one to report
+                    log(f"latch file not written: {latch_error}")
             raise
         finally:
             reset_scheduler()
