@@ -4,8 +4,8 @@ classifier and the diagnoser's likelihoods (SPEC §3; dissertation Sec. 4.3–4.
 Steps, on a data set file of the CDI contract (``safehrc train dataset``):
 
 1. Features (``features.batch_features``) of every window. *Training windows* are the b = l
-   event windows and the free windows (SPEC §3); *b-windows* are the event windows at
-   b = 10, 20, …, 300 ms.
+   event windows and the free windows, random and hard (SPEC §3; ``train_dataset``);
+   *b-windows* are the event windows at b = 10, 20, …, 300 ms.
 2. Selection on the training split only (Sec. 4.3.2; ``selection``): Spearman correlation
    between the 18 n features and ReliefF importance (a small numpy ReliefF, ``selection.relieff``
    — skrebate's builds an N × N distance matrix, 6 GB at this size). X⁺ = all features, X* =
@@ -775,7 +775,7 @@ def early_windows(ds: Dataset, gate: dict[str, Any]) -> NDArray[np.bool_]:
     the last ``gate["window_ms"]`` exceeds the gate's level (``runtime.CdiRuntime``). The
     dissertation trains on b = l only (SPEC §3), so the first 10–150 ms of an event — where
     the online diagnoser decides — are extrapolation for its classifier; with these windows
-    it learns them (README "CDI": measured on held-out replays)."""
+    it learns them (README "CDI": measured on replays of the tuning stream)."""
     width = max(1, round(float(gate["window_ms"]) * 1e-3 / float(ds.meta.get("period_s", 1e-3))))
     level = np.asarray(gate["level_nm"], dtype=np.float32)
     peak = np.abs(ds.windows[:, -width:, :]).max(axis=1)
