@@ -389,3 +389,31 @@ def test_config_hash_ignores_the_file_name_but_not_the_values():
     moved = dataclasses.replace(CONFIG, source="/elsewhere/planar3.yaml")
     changed = dataclasses.replace(CONFIG, telemetry=dataclasses.replace(CONFIG.telemetry, batch=20))
     assert config_hash(moved) == config_hash(CONFIG) != config_hash(changed)
+
+
+def test_the_tap_notes_each_change_of_the_cdi_decision_by_name():
+    """…/cdi carries κ* by name and ι on every change of the diagnoser's decision, not every
+    cycle; without a CDI (cdi.enabled false) nothing is noted."""
+    from collections import deque
+    from types import SimpleNamespace
+
+    from safehrc.diagnosis import COLLISION, CONTACT, FREE
+    from safehrc.telemetry.publisher import TelemetryTap
+
+    tap = TelemetryTap(SampleRing(64, 3), deque(), wake_every=1000)
+    cdi = SimpleNamespace(decision=FREE, confidence=1.0)
+    zero = np.zeros(3)
+    daemon = SimpleNamespace(
+        t=0.0, cdi=cdi, estimator=SimpleNamespace(tau_ext_hat=zero), q_r=zero, mode=1
+    )
+    for k, (decision, iota) in enumerate(
+        [(FREE, 1.0), (FREE, 1.0), (COLLISION, 0.9), (COLLISION, 0.95), (CONTACT, 0.7), (FREE, 1.0)]
+    ):
+        daemon.t, cdi.decision, cdi.confidence = k * 1e-3, decision, iota
+        tap.on_cycle(daemon, zero, zero, zero)
+    noted = [(0.002, "collision", 0.9), (0.004, "contact", 0.7), (0.005, "free", 1.0)]
+    assert list(tap.cdi) == noted
+    assert tap.cdi_noted == 3
+    daemon.cdi = None
+    tap.on_cycle(daemon, zero, zero, zero)
+    assert tap.cdi_noted == 3

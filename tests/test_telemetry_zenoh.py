@@ -465,7 +465,9 @@ def test_record_writes_mcap_that_json_tools_read(tmp_path):
         )
         recorder.start()
         ready.wait(10)
-        wait_for(service.state_subscribed)
+        # the recorder subscribes key by key: the fault event is lost if events is not matched
+        # yet when it is published (failed 1 in 5 on an idle machine with state alone)
+        wait_for(lambda: service.state_subscribed() and service.subscribed("events"))
         for _ in range(400):
             daemon.step()
         service.stop()
@@ -480,7 +482,9 @@ def test_record_writes_mcap_that_json_tools_read(tmp_path):
     assert state[0]["mode_name"] == "ENABLING" and len(state[0]["q"]) == 3
     rec = daemon.recorder.arrays()
     assert [m["t"] for m in state] == rec["t"][:400].tolist()
-    assert any(e["kind"] == "fault" for e in messages[f"/{PREFIX}/events"])
+    sent = [e["kind"] for e in daemon.events]
+    got = [e["kind"] for e in messages.get(f"/{PREFIX}/events", [])]
+    assert "fault" in sent and "fault" in got, (sent, got)
     assert messages[f"/{PREFIX}/status"][0]["key_prefix"] == PREFIX
     assert f"/{PREFIX}/state" in info["channels"]
 

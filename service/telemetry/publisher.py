@@ -32,6 +32,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from safehrc.config import DaemonConfig
+from safehrc.diagnosis import CLASSES, FREE
 from safehrc.telemetry.auth import REASONS, CommandVerifier, Verdict, load_secret
 from safehrc.telemetry.commands import CommandInbox, PendingCommand, execute, task_state
 from safehrc.telemetry.ring import SampleRing
@@ -70,6 +71,7 @@ class TelemetryTap:
         """Non-blocking pipe to the telemetry thread, written once per batch (see below)."""
         self.wake_every = wake_every
         self._countdown = wake_every
+        self._kappa = FREE  # the last κ* noted: a change is published on …/cdi
 
     def on_cycle(
         self, daemon: Daemon, q: np.ndarray, dq_hat: np.ndarray, tau_c: np.ndarray
@@ -84,6 +86,10 @@ class TelemetryTap:
         self.ring.push(
             daemon.t, q, dq_hat, tau_c, daemon.estimator.tau_ext_hat, daemon.q_r, daemon.mode
         )
+        cdi = daemon.cdi
+        if cdi is not None and cdi.decision != self._kappa:
+            self._kappa = cdi.decision
+            self.note_cdi(daemon.t, CLASSES[cdi.decision], cdi.confidence)
         self._countdown -= 1
         if self._countdown <= 0:
             self._countdown = self.wake_every
@@ -297,10 +303,12 @@ class TelemetryService:
                 congestion_control=drop,
                 priority=zenoh.Priority.DATA,
             ),
+            # events (faults with their flight record) are rare and must not be lost to a
+            # burst of state batches: this thread waits for queue space (never the cycle)
             "events": session.declare_publisher(
                 keys.events,
                 encoding=json_enc,
-                congestion_control=drop,
+                congestion_control=zenoh.CongestionControl.BLOCK,
                 priority=zenoh.Priority.INTERACTIVE_HIGH,
             ),
             "cdi": session.declare_publisher(
