@@ -103,14 +103,20 @@ def test_late_tpdos_are_never_the_current_reading(monkeypatch):
     assert [e for e in daemon.events if e["kind"] == "fault"] == []
     rec, truth = daemon.recorder.arrays(), plant.truth.arrays()
     t, fresh = rec["t"], rec["fresh_mask"]
-    k0 = int(np.flatnonzero((fresh & 0b010 == 0) & (t > 0.1))[0])  # the first late cycle
+    # A loaded machine can stall the plant's thread itself (the CI run's full suite once did,
+    # for 3 cycles): then j1 or j3 is late too. Those cycles say nothing about node 2's delay.
+    others = (fresh & 0b101) == 0b101
+    settled = t > 0.1
+    k0 = int(np.flatnonzero((fresh & 0b010 == 0) & others & settled)[0])  # j2's first late cycle
     assert abs(t[k0] - start) <= T + 1e-9
     span = np.zeros(len(t), dtype=bool)
     span[k0 : k0 + 6] = True
     assert np.all(fresh[span] & 0b010 == 0)  # j2 never current inside the span
-    assert np.all(fresh[~span & (t > 0.1)] == 0b111)  # every joint current outside it
+    assert np.all(fresh[~span & settled & others] == 0b111)  # j2 current outside it
+    stalled = int(np.count_nonzero(settled & ~others))
+    assert stalled < 0.05 * np.count_nonzero(settled)  # else the run shows nothing
     j2 = daemon.link.stats.drives[1]
-    assert j2.tpdo_late == 6 and j2.tpdo_lost == 0
+    assert j2.tpdo_lost == 0 and (j2.tpdo_late == 6 if stalled == 0 else j2.tpdo_late >= 6)
     # the cycle's q for j2 against the plant's true q at the same SYNC: extrapolated, not stale
     rows = np.searchsorted(truth["t"], t[span] - 1e-9)
     err = np.abs(rec["q"][span, 1] - truth["q"][rows, 1])
