@@ -118,18 +118,30 @@ class SuperTwistingController:
         p = self.params
         if self._jit is not None:
             self._law(q, dq, q_r, dq_r, ddq_r)
-            computed_torque(
-                self.model,
-                q,
-                dq,
-                self._acc,
-                self.tau,
-                self.friction,
-                self._f,
-                tau_ext if p.feedforward_tau_ext else None,
-            )
+        else:
+            self._law_numpy(q, dq, q_r, dq_r, ddq_r)
+        computed_torque(  # (5.28)
+            self.model,
+            q,
+            dq,
+            self._acc,
+            self.tau,
+            self.friction,
+            self._f,
+            tau_ext if p.feedforward_tau_ext else None,
+        )
+        if self._jit is not None:
             self._advance()
-            return self.tau
+        else:
+            self._advance_numpy()
+        return self.tau
+
+    # ---------------------------------------------------------------- numpy path
+    def _law_numpy(
+        self, q: np.ndarray, dq: np.ndarray, q_r: np.ndarray, dq_r: np.ndarray, ddq_r: np.ndarray
+    ) -> None:
+        """σ (5.8), sgn σ and the acceleration q̈_r − c ė + u of (5.28) with u of (5.7)."""
+        p = self.params
         np.subtract(q, q_r, out=self._e)
         np.subtract(dq, dq_r, out=self._de)
         np.multiply(self._e, p.c, out=self.sigma)
@@ -146,20 +158,13 @@ class SuperTwistingController:
             self._u *= self._sgn
         self._u *= -p.alpha
         self._u -= self.gamma * self.integral
-        # (5.28)
         np.multiply(self._de, -p.c, out=self._acc)
         self._acc += ddq_r
         self._acc += self._u
-        computed_torque(
-            self.model,
-            q,
-            dq,
-            self._acc,
-            self.tau,
-            self.friction,
-            self._f,
-            tau_ext if p.feedforward_tau_ext else None,
-        )
+
+    def _advance_numpy(self) -> None:
+        """Anti-windup freeze, the adaptive step (5.25), then ∫sgn σ advances."""
+        p = self.params
         frozen: np.ndarray | None = None
         if p.anti_windup:
             # the integral's next step moves τ_i by −M̂_ii γ_i T sgn σ_i: freeze it when τ_i
@@ -172,7 +177,6 @@ class SuperTwistingController:
         if frozen is not None:
             step[frozen] = 0.0
         self.integral += step
-        return self.tau
 
     # ---------------------------------------------------------------- compiled path
     def _law(
