@@ -166,3 +166,28 @@ def test_a_latch_file_that_cannot_be_written_is_bad_input_before_any_bus(tmp_pat
             log=lambda _m: None,
             latch_file=blocker / "latch.json",
         )
+
+
+def test_the_background_writer_keeps_the_order_and_close_waits_for_it(tmp_path: Path) -> None:
+    """The daemon's latch writes from a thread (no fsync in the cycle): in request order, all
+    on disk once ``close()`` returns; a write that fails is kept in ``errors``, not raised."""
+    path = tmp_path / "latch.json"
+    latch = Latch(path, background=True)
+    latch.running()
+    latch.latched("STOPPED", None, "")
+    latch.clear()
+    latch.latched("FAULT", "emcy", "drive 1")
+    latch.close()
+    record = json.loads(path.read_text())
+    assert (record["state"], record["fault"]) == ("FAULT", "emcy")
+    latch = Latch(path, background=True)
+    latch.running()
+    latch.clear()
+    latch.close()
+    assert not path.exists() and latch.errors == []
+    blocked = tmp_path / "file"
+    blocked.write_text("")
+    broken = Latch(blocked / "latch.json", background=True)
+    broken.running()
+    broken.close()
+    assert len(broken.errors) == 1

@@ -22,14 +22,18 @@ safe state), reporting what the previous run left; an operator reset clears it a
 A power cut therefore also needs a reset after the reboot: on this product that is the point.
 
 Writes are atomic (a temporary file in the same directory, fsync, rename), at mode changes
-only — never in the cycle's steady state. An unreadable or unparsable file counts as latched
-(its text is in the message): a safety latch fails closed.
+only. With ``background=True`` (the daemon) they are done by a writer thread in order, so an
+fsync never stalls the 1 kHz cycle; ``close()`` waits for them (the stop and exception paths
+call it before the process ends). An unreadable or unparsable file counts as latched (its
+text is in the message): a safety latch fails closed.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import queue
+import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -40,11 +44,23 @@ RUNNING = "running"
 LATCHED_STATES = ("STOPPED", "FAULT")
 
 
+_CLEAR = None  # the writer's "remove the file" item; a dict is a record to write
+_STOP = "stop"
+
+
 class Latch:
     """The latch file at ``path`` (module doc); ``path=None``: no persistence (a no-op)."""
 
-    def __init__(self, path: str | Path | None) -> None:
+    def __init__(self, path: str | Path | None, background: bool = False) -> None:
         self.path = Path(path) if path is not None else None
+        self.errors: list[str] = []
+        """Writes the background thread could not do (OSError text), oldest first."""
+        self._queue: queue.SimpleQueue[dict[str, Any] | str | None] | None = None
+        self._thread: threading.Thread | None = None
+        if background and self.path is not None:
+            self._queue = queue.SimpleQueue()
+            self._thread = threading.Thread(target=self._drain, name="safehrc-latch", daemon=True)
+            self._thread.start()
 
     def previous(self) -> dict[str, Any] | None:
         """What the previous run left (read once at start): None if it stopped cleanly."""
@@ -82,8 +98,17 @@ class Latch:
 
     def clear(self) -> None:
         """A clean stop from an unlatched mode: the next start is a normal one."""
-        if self.path is not None:
+        if self._queue is not None:
+            self._queue.put(_CLEAR)
+        elif self.path is not None:
             self.path.unlink(missing_ok=True)
+
+    def close(self, timeout_s: float = 5.0) -> None:
+        """Wait until every requested write is on disk (the background writer stops)."""
+        if self._queue is not None and self._thread is not None:
+            self._queue.put(_STOP)
+            self._thread.join(timeout_s)
+            self._queue = None
 
     def _write(self, record: dict[str, Any]) -> None:
         if self.path is None:
@@ -93,6 +118,27 @@ class Latch:
             "since": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
             "pid": os.getpid(),
         }
+        if self._queue is not None:
+            self._queue.put(record)
+        else:
+            self._store(record)
+
+    def _drain(self) -> None:
+        assert self._queue is not None and self.path is not None
+        while True:
+            item = self._queue.get()
+            if item == _STOP:
+                return
+            try:
+                if item is _CLEAR:
+                    self.path.unlink(missing_ok=True)
+                elif isinstance(item, dict):
+                    self._store(item)
+            except OSError as exc:  # reported by the daemon's log at stop; fails closed
+                self.errors.append(str(exc))
+
+    def _store(self, record: dict[str, Any]) -> None:
+        assert self.path is not None
         self.path.parent.mkdir(parents=True, exist_ok=True)
         tmp = self.path.with_name(self.path.name + ".tmp")
         with tmp.open("w", encoding="utf-8") as fh:

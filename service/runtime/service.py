@@ -58,9 +58,26 @@ def run_daemon(
     latch_file: Path | None = None,
 ) -> dict[str, Any]:
     """Configure, activate, cycle until stopped, shut down; returns the daemon's summary."""
-    latch = Latch(latch_file)
-    latch.check()
+    Latch(latch_file).check()  # before any bus: a latch that cannot be kept is bad input
+    latch = Latch(latch_file, background=True)  # no fsync in the cycle's thread
     left = latch.previous()  # before anything moves: what the last run left
+    try:
+        return _run(config, stop, duration_s, out_dir, log, latch, left)
+    finally:
+        latch.close()
+        for error in latch.errors:
+            log(f"latch file not written: {error}")
+
+
+def _run(
+    config: DaemonConfig,
+    stop: threading.Event,
+    duration_s: float | None,
+    out_dir: Path | None,
+    log: Callable[[str], None],
+    latch: Latch,
+    left: dict[str, Any] | None,
+) -> dict[str, Any]:
     duration = duration_s if duration_s is not None else config.loop.duration_s
     notifier = Notifier()
     pacer = WatchdogPacer(notifier)
@@ -104,10 +121,7 @@ def run_daemon(
             daemon.emergency_stop()  # safe state first, then tell systemd
             notifier.stopping()
             if not isinstance(exc, KeyboardInterrupt):  # a second signal is an operator's stop
-                try:
-                    latch.latched("FAULT", "crash", f"{type(exc).__name__}: {exc}")
-                except OSError as latch_error:  # the original exception is the one to report
-                    log(f"latch file not written: {latch_error}")
+                latch.latched("FAULT", "crash", f"{type(exc).__name__}: {exc}")
             raise
         finally:
             reset_scheduler()
