@@ -90,10 +90,26 @@ class SuperTwistingController:
         self._acc = np.zeros(n)
         self._f = np.zeros(n)
         self._jit = None
+        # the path is chosen once; the kernels' scalar gains are read once (params are frozen)
+        self._step_law = self._law_numpy
+        self._step_advance = self._advance_numpy
         if backend == "jit":  # compiled (or loaded from the cache) now, never in a cycle
             from safehrc.control import super_twisting_jit
 
             self._jit = super_twisting_jit
+            p = params
+            self._law_gains = (float(p.c), float(p.alpha), float(p.sqrt_layer))
+            self._advance_gains = (
+                bool(p.anti_windup),
+                float(p.rho),
+                float(p.sigma0),
+                float(p.kappa),
+                float(p.gamma_min),
+                float(p.gamma_max),
+                self.period_s,
+            )
+            self._step_law = self._law
+            self._step_advance = self._advance
             z = np.zeros(n)
             self._law(z, z, z, z, z)
             self._advance()
@@ -115,11 +131,7 @@ class SuperTwistingController:
         ddq_r: np.ndarray,
         tau_ext: np.ndarray | None = None,
     ) -> np.ndarray:
-        p = self.params
-        if self._jit is not None:
-            self._law(q, dq, q_r, dq_r, ddq_r)
-        else:
-            self._law_numpy(q, dq, q_r, dq_r, ddq_r)
+        self._step_law(q, dq, q_r, dq_r, ddq_r)
         computed_torque(  # (5.28)
             self.model,
             q,
@@ -128,12 +140,9 @@ class SuperTwistingController:
             self.tau,
             self.friction,
             self._f,
-            tau_ext if p.feedforward_tau_ext else None,
+            tau_ext if self.params.feedforward_tau_ext else None,
         )
-        if self._jit is not None:
-            self._advance()
-        else:
-            self._advance_numpy()
+        self._step_advance()
         return self.tau
 
     # ---------------------------------------------------------------- numpy path
@@ -182,7 +191,6 @@ class SuperTwistingController:
     def _law(
         self, q: np.ndarray, dq: np.ndarray, q_r: np.ndarray, dq_r: np.ndarray, ddq_r: np.ndarray
     ) -> None:
-        p = self.params
         assert self._jit is not None
         self._jit.sliding_law(
             np.asarray(q, dtype=np.float64),
@@ -190,9 +198,7 @@ class SuperTwistingController:
             np.asarray(q_r, dtype=np.float64),
             np.asarray(dq_r, dtype=np.float64),
             np.asarray(ddq_r, dtype=np.float64),
-            float(p.c),
-            float(p.alpha),
-            float(p.sqrt_layer),
+            *self._law_gains,
             self.gamma,
             self.integral,
             self.sigma,
@@ -201,7 +207,6 @@ class SuperTwistingController:
         )
 
     def _advance(self) -> None:
-        p = self.params
         assert self._jit is not None
         self._jit.advance(
             self.tau,
@@ -211,11 +216,5 @@ class SuperTwistingController:
             self.gamma,
             self.integral,
             self.saturated,
-            bool(p.anti_windup),
-            float(p.rho),
-            float(p.sigma0),
-            float(p.kappa),
-            float(p.gamma_min),
-            float(p.gamma_max),
-            self.period_s,
+            *self._advance_gains,
         )
