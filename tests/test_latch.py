@@ -21,7 +21,6 @@ from safehrc.runtime import service
 from safehrc.runtime.daemon import Daemon, Mode
 from safehrc.runtime.latch import Latch, describe
 from safehrc.runtime.service import _persist, run_daemon
-from safehrc.runtime.supervisor import Fault
 from tests.inprocess import serving_plant, skeleton_scenario, slow_realtime_config
 
 
@@ -30,12 +29,12 @@ def no_realtime_setup(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(service, "apply_realtime", lambda _config: [])
 
 
-def _run(latch_file: Path, duration_s: float, out: Path, **kw: object) -> dict:
+def _run(latch_file: Path, duration_s: float, out: Path, faults: tuple = (), **kw: object) -> dict:
     config = slow_realtime_config()
     config = dataclasses.replace(
         config, telemetry=dataclasses.replace(config.telemetry, enabled=False)
     )
-    with serving_plant(config, skeleton_scenario(duration_s + 2.0, faults=())):
+    with serving_plant(config, skeleton_scenario(duration_s + 2.0, faults=faults)):
         return run_daemon(
             config,
             threading.Event(),
@@ -109,10 +108,12 @@ def test_a_crash_out_of_the_cycle_latches_fault(
 
 def test_mode_changes_write_the_latch(tmp_path: Path) -> None:
     latch = Latch(tmp_path / "latch.json")
-    daemon = SimpleNamespace(mode=Mode.STOPPED, last_fault=None)
+    daemon = SimpleNamespace(mode=Mode.STOPPED, events=[{"kind": "mode"}])
     _persist(latch, daemon, Mode.NOMINAL)
     assert json.loads(latch.path.read_text())["state"] == "STOPPED"
-    daemon.mode, daemon.last_fault = Mode.FAULT, Fault("tpdo_timeout", "no TPDO")
+    daemon.mode = Mode.FAULT  # the cycle reported the fault as Daemon._report_fault does
+    daemon.events += [{"kind": "fault", "fault": "emcy", "message": "old"}, {"kind": "mode"}]
+    daemon.events += [{"kind": "fault", "fault": "tpdo_timeout", "message": "no TPDO"}]
     _persist(latch, daemon, Mode.STOPPED)
     record = json.loads(latch.path.read_text())
     assert (record["state"], record["fault"], record["message"]) == (
@@ -191,3 +192,19 @@ def test_the_background_writer_keeps_the_order_and_close_waits_for_it(tmp_path: 
     broken.running()
     broken.close()
     assert len(broken.errors) == 1
+
+
+def test_a_fault_in_the_cycle_is_latched_with_its_kind_and_message(tmp_path: Path) -> None:
+    """The skeleton scenario's TPDO loss faults the run (tpdo_timeout): the latch file then says
+    FAULT with the fault the cycle reported, and a stop in FAULT keeps it."""
+    latch_file = tmp_path / "latch.json"
+    scenario_faults = skeleton_scenario().faults
+    summary = _run(latch_file, 1.5, tmp_path / "run", faults=scenario_faults)
+    assert summary["mode"] == "FAULT"
+    reported = summary["faults"][-1]
+    record = json.loads(latch_file.read_text())
+    assert (record["state"], record["fault"], record["message"]) == (
+        "FAULT",
+        reported["fault"],
+        reported["message"],
+    )

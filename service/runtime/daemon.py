@@ -128,8 +128,6 @@ class Daemon:
         self._enable_deadline_cycles = int(config.drives.enable_timeout_s / config.period_s)
         self._enabling_cycles = 0
         self._fault: Fault | None = None
-        self.last_fault: Fault | None = None
-        """The fault that put the daemon in FAULT most recently (None before any)."""
         self._stop_ramp: tuple[int, np.ndarray] | None = None
         self.telemetry: TelemetryTap | None = None
         """Set by safehrc.telemetry's service: ring copy + operator commands in the record stage."""
@@ -300,7 +298,6 @@ class Daemon:
         self.tau_c[:] = 0.0
         self._command_safe_state()
         self._fault = fault  # reported after the safe command has been written
-        self.last_fault = fault
 
     def latch_fault(self, fault: Fault) -> None:
         """Start in FAULT (before the first cycle, e.g. ``restart_latched``): the drives are

@@ -165,8 +165,12 @@ def _persist(latch: Latch, daemon: Daemon, before: Mode) -> None:
     """The latch file after a mode change (at mode changes only, never per cycle)."""
     now = daemon.mode
     if now.name in LATCHED_STATES:
-        fault = daemon.last_fault if now is Mode.FAULT else None
-        latch.latched(now.name, fault.kind if fault else None, fault.message if fault else "")
+        # the fault that entered FAULT was reported at the end of that cycle: the newest one
+        fault = next((e for e in reversed(daemon.events) if e.get("kind") == "fault"), None)
+        if now is not Mode.FAULT or fault is None:
+            latch.latched(now.name, None, "")
+        else:
+            latch.latched(now.name, fault["fault"], fault["message"])
     elif before.name in LATCHED_STATES:
         latch.running()  # an accepted reset
 
