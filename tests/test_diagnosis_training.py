@@ -78,7 +78,7 @@ def test_same_data_and_seed_give_the_same_model_file(dataset: Path, tmp_path: Pa
 def test_early_windows_are_the_event_windows_above_the_gate(dataset: Path) -> None:
     ds = load_dataset(dataset)
     gate = detection_gate(ds, 1e-3)
-    early = early_windows(ds, gate)
+    early = early_windows(ds, gate, 1e-3)
     peak = np.abs(ds.windows[:, -gate["window_ms"] :, :]).max(axis=1)
     above = (peak > np.asarray(gate["level_nm"], dtype=np.float32)).any(axis=1)
     candidates = ds.event & (ds.bias_ms < ds.window)

@@ -554,7 +554,7 @@ def _fit(args: argparse.Namespace, log: Any) -> dict[str, Any]:
     gate = detection_gate(ds, period_s)
     fit_mask = ds.training_window.copy()
     if args.early_windows == "visible":
-        fit_mask |= early_windows(ds, gate)
+        fit_mask |= early_windows(ds, gate, period_s)
     fit_rows = (ds.split == 0) & fit_mask
     fit_counts = {c: int(np.sum(ds.label[fit_rows] == i)) for i, c in enumerate(CLASSES)}
     log(f"final fit ({args.early_windows} early windows): {fit_counts}")
@@ -770,13 +770,13 @@ CLASS_SHARES = (0.25, 0.25, 0.5)
 """Class totals of a balanced fit: collision : contact : free = 1 : 1 : 2 (SPEC §3)."""
 
 
-def early_windows(ds: Dataset, gate: dict[str, Any]) -> NDArray[np.bool_]:
+def early_windows(ds: Dataset, gate: dict[str, Any], period_s: float) -> NDArray[np.bool_]:
     """Event windows at b < l that the runtime would classify: some joint's |τ̂_d| peak over
     the last ``gate["window_ms"]`` exceeds the gate's level (``runtime.CdiRuntime``). The
     dissertation trains on b = l only (SPEC §3), so the first 10–150 ms of an event — where
     the online diagnoser decides — are extrapolation for its classifier; with these windows
     it learns them (README "CDI": measured on replays of the tuning stream)."""
-    width = max(1, round(float(gate["window_ms"]) * 1e-3 / float(ds.meta.get("period_s", 1e-3))))
+    width = max(1, round(float(gate["window_ms"]) * 1e-3 / period_s))
     level = np.asarray(gate["level_nm"], dtype=np.float32)
     peak = np.abs(ds.windows[:, -width:, :]).max(axis=1)
     visible = (peak > level).any(axis=1)
