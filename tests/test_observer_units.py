@@ -19,6 +19,7 @@ from safehrc.estimation.ismo import (
     IntegralSlidingModeObserver,
     error_transition,
     implicit_boundary_layer,
+    leash_smoother,
     stability_radius,
     thesis_gains,
 )
@@ -159,6 +160,47 @@ def test_momentum_observer_is_a_first_order_lag_of_tau_d():
         mo.update(np.array([0.5 * tau_d * (k * T) ** 2]), np.zeros(1))
     t = 199 * T
     assert mo.tau_ext_hat[0] == pytest.approx(tau_d * (1.0 - math.exp(-k_o * t)), rel=1e-6)
+
+
+def _smooth(x: np.ndarray, trend_gain: float, band: float, gain: float = 0.05) -> np.ndarray:
+    y, slope, out = 0.0, 0.0, np.empty_like(x)
+    for k, xk in enumerate(x):
+        y, slope = leash_smoother(y, slope, float(xk), gain, trend_gain, band)
+        out[k] = y
+    return out
+
+
+def test_trend_smoother_follows_a_ramp_without_lag_where_first_order_lags():
+    """Holt's level + trend: zero steady-state lag on a ramp; the first-order filter lags by
+    r (1 − a)/a (here inside the band, so the leash does not act)."""
+    r, a = 1e-3, 0.05  # ramp per period; level gain
+    x = r * np.arange(3000)
+    first = _smooth(x, 0.0, band=1.0, gain=a)
+    holt = _smooth(x, 0.02, band=1.0, gain=a)
+    assert x[-1] - first[-1] == pytest.approx(r * (1 - a) / a, rel=1e-3)
+    assert abs(x[-1] - holt[-1]) < 1e-6
+
+
+@given(
+    st.lists(st.floats(-10, 10), min_size=1, max_size=200),
+    st.floats(0.0, 0.99),
+    st.floats(1e-3, 2.0),
+)
+@settings(max_examples=60, deadline=None)
+def test_smoother_output_stays_within_the_band(xs: list[float], trend_gain: float, band: float):
+    x = np.asarray(xs)
+    y = _smooth(x, trend_gain, band)
+    assert np.all(np.abs(y - x) <= band + 1e-12)
+
+
+def test_trend_smoother_removes_noise_on_a_level():
+    """White noise on a constant: the smoother (band wider than the noise) passes a small
+    share of its variance — the point of smoothing τ̂_d in free motion."""
+    rng = np.random.default_rng(1)
+    x = 2.0 + 0.01 * rng.standard_normal(20000)
+    y = _smooth(x, 0.02, band=0.1)[2000:]
+    assert np.std(y - 2.0) < 0.25 * np.std(x)
+    assert abs(np.mean(y) - 2.0) < 1e-3
 
 
 def test_step_delays_and_observer_metrics():

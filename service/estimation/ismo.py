@@ -64,13 +64,19 @@ step built up), ≈ 30–50 % beyond the new level for ≈ 10 ms. ``step_lead`` 
 that share of Γ2 v1 + v2 into the fast filter: 0.7 → 6–7 ms, 8–34 %; 0.5 → 8 ms, 2–20 %.
 Smooth disturbances (half sines, ramps) never leave the band: no overshoot there.
 
-**Output smoothing** (optional, ``smooth_band_rad_s2`` > 0): the output then passes a slow
-first-order filter (``smooth_tau_s``) held on a leash of ±band around it per joint: while
-the estimate only wanders by quantisation noise the output is the slow filter's, and when it
-moves (a ramp, a step) the output follows at most the band behind. The 70 s Sec. 3.5 runs
-are 97 % free motion, where quantisation noise is the whole error: the leash lowers their
-τ̂ RMSE by 30–40 % for +10 % on the 6 s Sec. 3.4 run (band 0.15 rad/s²; 0.1 and 0.2 tip
-the balance one way or the other). Both output filters leave x̂2, d̂ and the loop untouched.
+**Output smoothing** (optional, ``smooth_band_rad_s2`` > 0; ``leash_smoother``): the output
+then passes a slow filter (``smooth_tau_s``) held on a leash of ±band around it per joint:
+while the estimate only wanders by quantisation noise the output is the slow filter's, and
+when it moves (a step) the output follows at most the band behind. With
+``smooth_trend_tau_s`` > 0 the slow filter is Holt's linear (level + trend) smoothing
+instead of a first-order lag: a ramp or a slow sinusoid is followed without the lag, so
+the leash can be wider. Measured (``safehrc bench observer``, replays of its runs, the
+τ̂ RMSE ratio to the best scenario-tuned momentum observer, worst joint): first-order, band
+0.15 — triangles 1.04–1.10, Sec. 3.4 sines 1.10–1.13 (the lag), Sec. 3.5 sine 1.07; a wider
+band 0.25 alone fixes the triangles (0.78–0.95) but lags the Sec. 3.4 half-sines (1.17–1.27);
+Holt with a 50 ms trend and band 0.25: triangles 0.79–0.95, sines 0.77–1.02, squares
+0.72–0.81 — the default. Its neighbours (band 0.2–0.3, trend 30–70 ms) stay within
+1.017–1.028 worst. Both output filters leave x̂2, d̂ and the loop untouched.
 
 **Stability rule** (``stability_radius``): linearised about zero error the four error states
 per joint (e1, σ, e2, d̃) evolve as ξ_k = Φ ξ_{k−1} with a = α_s/δ_e, k = ϱ̄/δ_s,
@@ -200,6 +206,22 @@ def stability_radius(
     return worst
 
 
+def leash_smoother(
+    prev: float, slope: float, x: float, gain: float, trend_gain: float, band: float
+) -> tuple[float, float]:
+    """One step of the output smoother (module docstring): Holt's linear smoothing of ``x``
+    — level ``prev`` plus trend ``slope`` [per period], level gain ``gain``, trend gain
+    ``trend_gain`` (0: a first-order filter) — held within ±``band`` of ``x``.
+
+    Returns (y, the new slope). Stable for 0 < gain < 1 and 0 ≤ trend_gain < 1 (Holt's
+    condition 0 < gain·trend_gain < 4 − 2 gain); on a ramp of x the trend makes the
+    steady-state lag vanish, where the first-order filter lags by slope·(1 − gain)/gain."""
+    pred = prev + slope
+    y = pred + gain * (x - pred)
+    y = x - band if y < x - band else (x + band if y > x + band else y)
+    return y, slope + trend_gain * (y - prev - slope)
+
+
 class IntegralSlidingModeObserver:
     """Pure step ``update(q, tau_applied)`` → ``dq_hat`` = x̂2 [rad/s], ``tau_ext_hat`` =
     τ̂_d [N·m] (n,) at the time of q; ``sliding_norm`` = ‖s‖ [rad] (module docstring).
@@ -233,6 +255,8 @@ class IntegralSlidingModeObserver:
         self._c_fast = float(g.step_lead)
         self.smooth_band = float(g.smooth_band_rad_s2)
         self.smooth_gain = 1.0 - math.exp(-self.period_s / g.smooth_tau_s)
+        trend = g.smooth_trend_tau_s
+        self.trend_gain = 1.0 - math.exp(-self.period_s / trend) if trend > 0 else 0.0
         self.dq_hat = np.zeros(n)  # x̂2 (the controller's q̇)
         self.tau_ext_hat = np.zeros(n)
         self.sliding_norm = 0.0  # ‖s‖ [rad]
@@ -251,6 +275,7 @@ class IntegralSlidingModeObserver:
         self.d_hat: list[float] = [0.0] * n  # d̂ of (3.15) [rad/s²]
         self.d_fast: list[float] = [0.0] * n
         self.d_out: list[float] = [0.0] * n  # the output d̂ (after the output filters)
+        self.d_slope: list[float] = [0.0] * n  # the smoother's trend [rad/s² per period]
         self._x2: list[float] = [0.0] * n
         self._qp: list[float] = [0.0] * n
         self.dq_hat.fill(0.0)
@@ -318,8 +343,8 @@ class IntegralSlidingModeObserver:
         acc = self.model.forward_dynamics(self._q_prev, self.dq_hat, tau).tolist()
         fb = 1.0 if self.feedback else 0.0
         a_f, a_s, band = self.filter_gain, self.step_gain, self.step_band
-        a_o, band_o = self.smooth_gain, self.smooth_band
-        d_hat, d_fast, d_out = self.d_hat, self.d_fast, self.d_out
+        a_o, band_o, a_b = self.smooth_gain, self.smooth_band, self.trend_gain
+        d_hat, d_fast, d_out, slope = self.d_hat, self.d_fast, self.d_out, self.d_slope
         out = [0.0] * self.dof
         for i in rng:
             sigma[i] += T * (pe[i] + g.gamma1 * e1[i])  # (3.8)
@@ -337,8 +362,7 @@ class IntegralSlidingModeObserver:
                 elif dev < -band:
                     o += dev + band
             if band_o > 0.0:
-                y = d_out[i] + a_o * (o - d_out[i])  # slow filter on a leash of ±band_o
-                o = o - band_o if y < o - band_o else (o + band_o if y > o + band_o else y)
+                o, slope[i] = leash_smoother(d_out[i], slope[i], o, a_o, a_b, band_o)
                 d_out[i] = o
             out[i] = o
         self.dq_hat[:] = x2
