@@ -67,16 +67,20 @@ Smooth disturbances (half sines, ramps) never leave the band: no overshoot there
 **Output smoothing** (optional, ``smooth_band_rad_s2`` > 0; ``leash_smoother``): the output
 then passes a slow filter (``smooth_tau_s``) held on a leash of ±band around it per joint:
 while the estimate only wanders by quantisation noise the output is the slow filter's, and
-when it moves (a step) the output follows at most the band behind. With
-``smooth_trend_tau_s`` > 0 the slow filter is Holt's linear (level + trend) smoothing
-instead of a first-order lag: a ramp or a slow sinusoid is followed without the lag, so
-the leash can be wider. Measured (``safehrc bench observer``, replays of its runs, the
-τ̂ RMSE ratio to the best scenario-tuned momentum observer, worst joint): first-order, band
-0.15 — triangles 1.04–1.10, Sec. 3.4 sines 1.10–1.13 (the lag), Sec. 3.5 sine 1.07; a wider
-band 0.25 alone fixes the triangles (0.78–0.95) but lags the Sec. 3.4 half-sines (1.17–1.27);
-Holt with a 50 ms trend and band 0.25: triangles 0.79–0.95, sines 0.77–1.02, squares
-0.72–0.81 — the default. Its neighbours (band 0.2–0.3, trend 30–70 ms) stay within
-1.017–1.028 worst. Both output filters leave x̂2, d̂ and the loop untouched.
+when it moves (a ramp, a step) the output follows at most the band behind. The 70 s Sec. 3.5
+runs are 97 % free motion, where quantisation noise is the whole error: the leash lowers their
+τ̂ RMSE by 30–40 % for +10 % on the 6 s Sec. 3.4 run (band 0.15 rad/s²; 0.1 and 0.2 tip the
+balance one way or the other). With ``smooth_trend_tau_s`` > 0 the slow filter is Holt's
+linear (level + trend) smoothing instead of a first-order lag: a ramp is followed without the
+lag, so the leash can be wider. Measured (``safehrc bench observer``; the τ̂ RMSE ratio to the
+best scenario-tuned momentum observer, worst joint): first-order, band 0.15 — triangles
+1.04–1.10, Sec. 3.4 sines 1.10–1.13; band 0.25 alone — triangles 0.78–0.95 but Sec. 3.4
+1.17–1.27 (the lag); Holt, trend 50 ms, band 0.25 — triangles 0.79–0.95, sines 0.77–1.02,
+squares 0.72–0.81 (band 0.2–0.3 × trend 30–70 ms: ≤ 1.03). It is not the default: in fast
+free motion it lifts τ̂_d's model-error peaks by ≈ 4 % (2.39 → 2.49 N·m on joint 1 at 70 % of
+the torque limit), where the CDI's detection gate sits, and a CDI retrained on it raised
+free-motion false alarms from 0 to 38 per 10 min (README "Observer"). Both output filters leave
+x̂2, d̂ and the loop untouched.
 
 **Stability rule** (``stability_radius``): linearised about zero error the four error states
 per joint (e1, σ, e2, d̃) evolve as ξ_k = Φ ξ_{k−1} with a = α_s/δ_e, k = ϱ̄/δ_s,
