@@ -78,8 +78,9 @@ best scenario-tuned momentum observer, worst joint): first-order, band 0.15 — 
 1.17–1.27 (the lag); Holt, trend 50 ms, band 0.25 — triangles 0.79–0.95, sines 0.77–1.02,
 squares 0.72–0.81 (band 0.2–0.3 × trend 30–70 ms: ≤ 1.03). It is not the default: in fast
 free motion it lifts τ̂_d's model-error peaks by ≈ 4 % (2.39 → 2.49 N·m on joint 1 at 70 % of
-the torque limit), where the CDI's detection gate sits, and a CDI retrained on it raised
-free-motion false alarms from 0 to 38 per 10 min (README "Observer"). Both output filters leave
+the torque limit), where the CDI's detection gate sits, and the CDI retrained on it raised
+free-motion false alarms from 0 to 38 per 10 min — mostly the retrained model's doing (it alarms
+on the default τ̂_d too), but not shippable (README "Observer"). Both output filters leave
 x̂2, d̂ and the loop untouched.
 
 **Stability rule** (``stability_radius``): linearised about zero error the four error states
