@@ -19,7 +19,6 @@ from safehrc.estimation.ismo import (
     IntegralSlidingModeObserver,
     error_transition,
     implicit_boundary_layer,
-    leash_smoother,
     stability_radius,
     thesis_gains,
 )
@@ -162,45 +161,58 @@ def test_momentum_observer_is_a_first_order_lag_of_tau_d():
     assert mo.tau_ext_hat[0] == pytest.approx(tau_d * (1.0 - math.exp(-k_o * t)), rel=1e-6)
 
 
-def _smooth(x: np.ndarray, trend_gain: float, band: float, gain: float = 0.05) -> np.ndarray:
-    y, slope, out = 0.0, 0.0, np.empty_like(x)
-    for k, xk in enumerate(x):
-        y, slope = leash_smoother(y, slope, float(xk), gain, trend_gain, band)
-        out[k] = y
-    return out
+def _ramp_run(trend_tau_s: float, band: float, steps: int = 3000, noise: float = 0.0):
+    """Unit-mass joint under a ramp disturbance d = r t (τ_c = 0), exact or noisy encoders;
+    the ISMO with its step stage off, so its output is d̂ through the output smoother.
+    Returns (d, output, d̂ before the smoother) per step."""
+    gains = dataclasses.replace(
+        IsmoConfig(), step_band_rad_s2=0.0, smooth_band_rad_s2=band,
+        smooth_trend_tau_s=trend_tau_s,
+    )  # fmt: skip
+    obs = IntegralSlidingModeObserver(UnitMass(1), T, gains)
+    r = 2.0  # [rad/s³]
+    rng = np.random.default_rng(3)
+    d, out, raw = np.zeros(steps), np.zeros(steps), np.zeros(steps)
+    for k in range(steps):
+        t = k * T
+        q = r * t**3 / 6.0 + noise * rng.standard_normal()
+        obs.update(np.array([q]), np.zeros(1))
+        d[k], out[k], raw[k] = r * t, obs.tau_ext_hat[0], obs.d_hat[0]
+    return d, out, raw
 
 
-def test_trend_smoother_follows_a_ramp_without_lag_where_first_order_lags():
-    """Holt's level + trend: zero steady-state lag on a ramp; the first-order filter lags by
-    r (1 − a)/a (here inside the band, so the leash does not act)."""
-    r, a = 1e-3, 0.05  # ramp per period; level gain
-    x = r * np.arange(3000)
-    first = _smooth(x, 0.0, band=1.0, gain=a)
-    holt = _smooth(x, 0.02, band=1.0, gain=a)
-    assert x[-1] - first[-1] == pytest.approx(r * (1 - a) / a, rel=1e-3)
-    assert abs(x[-1] - holt[-1]) < 1e-6
+def test_trend_smoother_follows_a_ramp_that_the_first_order_smoother_lags():
+    """Holt's level + trend has no steady-state lag on a ramp; the first-order smoother adds
+    r·(1 − a)/a·T to the observer's own (here inside the leash, so the leash does not act)."""
+    _, first, raw = _ramp_run(0.0, band=1.0)
+    _, holt, _ = _ramp_run(0.05, band=1.0)
+    a = 1.0 - math.exp(-T / IsmoConfig().smooth_tau_s)
+    smoother_lag = 2.0 * T * (1.0 - a) / a  # r (1 − a)/a per period, r = 2 rad/s³
+    assert raw[-1] - first[-1] == pytest.approx(smoother_lag, rel=1e-2)
+    assert abs(raw[-1] - holt[-1]) < 1e-3 * smoother_lag
 
 
-@given(
-    st.lists(st.floats(-10, 10), min_size=1, max_size=200),
-    st.floats(0.0, 0.99),
-    st.floats(1e-3, 2.0),
-)
-@settings(max_examples=60, deadline=None)
-def test_smoother_output_stays_within_the_band(xs: list[float], trend_gain: float, band: float):
-    x = np.asarray(xs)
-    y = _smooth(x, trend_gain, band)
-    assert np.all(np.abs(y - x) <= band + 1e-12)
+def test_smoother_output_stays_within_its_leash():
+    for trend in (0.0, 0.05):
+        _, out, raw = _ramp_run(trend, band=0.05, steps=1500, noise=2e-5)
+        assert np.all(np.abs(out - raw) <= 0.05 + 1e-12)
+        assert np.any(np.abs(out - raw) > 0.04)  # the leash did act
 
 
 def test_trend_smoother_removes_noise_on_a_level():
-    """White noise on a constant: the smoother (band wider than the noise) passes a small
-    share of its variance — the point of smoothing τ̂_d in free motion."""
+    """Quantisation-like noise on the encoders, no disturbance: the smoother passes a small
+    share of d̂'s noise (band wider than the noise) — the point of smoothing τ̂_d."""
+    gains = dataclasses.replace(
+        IsmoConfig(), step_band_rad_s2=0.0, smooth_band_rad_s2=5.0, smooth_trend_tau_s=0.05
+    )
+    obs = IntegralSlidingModeObserver(UnitMass(1), T, gains)
     rng = np.random.default_rng(1)
-    x = 2.0 + 0.01 * rng.standard_normal(20000)
-    y = _smooth(x, 0.02, band=0.1)[2000:]
-    assert np.std(y - 2.0) < 0.25 * np.std(x)
-    assert abs(np.mean(y) - 2.0) < 1e-3
+    out, raw = [], []
+    for _ in range(6000):
+        obs.update(np.array([1e-5 * rng.standard_normal()]), np.zeros(1))
+        out.append(obs.tau_ext_hat[0])
+        raw.append(obs.d_hat[0])
+    assert np.std(out[1000:]) < 0.5 * np.std(raw[1000:])
 
 
 def test_step_delays_and_observer_metrics():

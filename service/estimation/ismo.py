@@ -64,24 +64,26 @@ step built up), ≈ 30–50 % beyond the new level for ≈ 10 ms. ``step_lead`` 
 that share of Γ2 v1 + v2 into the fast filter: 0.7 → 6–7 ms, 8–34 %; 0.5 → 8 ms, 2–20 %.
 Smooth disturbances (half sines, ramps) never leave the band: no overshoot there.
 
-**Output smoothing** (optional, ``smooth_band_rad_s2`` > 0; ``leash_smoother``): the output
+**Output smoothing** (optional, ``smooth_band_rad_s2`` > 0): the output
 then passes a slow filter (``smooth_tau_s``) held on a leash of ±band around it per joint:
 while the estimate only wanders by quantisation noise the output is the slow filter's, and
 when it moves (a ramp, a step) the output follows at most the band behind. The 70 s Sec. 3.5
 runs are 97 % free motion, where quantisation noise is the whole error: the leash lowers their
 τ̂ RMSE by 30–40 % for +10 % on the 6 s Sec. 3.4 run (band 0.15 rad/s²; 0.1 and 0.2 tip the
-balance one way or the other). With ``smooth_trend_tau_s`` > 0 the slow filter is Holt's
-linear (level + trend) smoothing instead of a first-order lag: a ramp is followed without the
-lag, so the leash can be wider. Measured (``safehrc bench observer``; the τ̂ RMSE ratio to the
-best scenario-tuned momentum observer, worst joint): first-order, band 0.15 — triangles
+balance one way or the other). With ``smooth_trend_tau_s`` > 0 the slow filter is Holt's linear
+(level + trend) smoothing instead of a first-order lag: a ramp is followed without the lag, so
+the leash can be wider (stable for level and trend gains in (0, 1): Holt's condition 0 < a·b <
+4 − 2a; inline in the loop, with no trend arithmetic when it is off — as a function call per
+joint it cost the cycle ≈ 0.4 µs). Measured (``safehrc bench observer``; the τ̂ RMSE ratio to
+the best scenario-tuned momentum observer, worst joint): first-order, band 0.15 — triangles
 1.04–1.10, Sec. 3.4 sines 1.10–1.13; band 0.25 alone — triangles 0.78–0.95 but Sec. 3.4
 1.17–1.27 (the lag); Holt, trend 50 ms, band 0.25 — triangles 0.79–0.95, sines 0.77–1.02,
-squares 0.72–0.81 (band 0.2–0.3 × trend 30–70 ms: ≤ 1.03). It is not the default: in fast
-free motion it lifts τ̂_d's model-error peaks by ≈ 4 % (2.39 → 2.49 N·m on joint 1 at 70 % of
-the torque limit), where the CDI's detection gate sits, and the CDI retrained on it raised
-free-motion false alarms from 0 to 38 per 10 min — mostly the retrained model's doing (it alarms
-on the default τ̂_d too), but not shippable (README "Observer"). Both output filters leave
-x̂2, d̂ and the loop untouched.
+squares 0.72–0.81 (band 0.2–0.3 × trend 30–70 ms: ≤ 1.03). It is not the default: in fast free
+motion it lifts τ̂_d's model-error peaks by ≈ 4 % (2.39 → 2.49 N·m on joint 1 at 70 % of the
+torque limit), where the CDI's detection gate sits, and the CDI retrained on it raised
+free-motion false alarms from 0 to 38 per 10 min — mostly the retrained model's doing (it
+alarms on the default τ̂_d too), but not shippable (README "Observer"). Both output filters
+leave x̂2, d̂ and the loop untouched.
 
 **Stability rule** (``stability_radius``): linearised about zero error the four error states
 per joint (e1, σ, e2, d̃) evolve as ξ_k = Φ ξ_{k−1} with a = α_s/δ_e, k = ϱ̄/δ_s,
@@ -209,22 +211,6 @@ def stability_radius(
                     phi = phi[:3, :3]
                 worst = max(worst, float(np.max(np.abs(np.linalg.eigvals(phi)))))
     return worst
-
-
-def leash_smoother(
-    prev: float, slope: float, x: float, gain: float, trend_gain: float, band: float
-) -> tuple[float, float]:
-    """One step of the output smoother (module docstring): Holt's linear smoothing of ``x``
-    — level ``prev`` plus trend ``slope`` [per period], level gain ``gain``, trend gain
-    ``trend_gain`` (0: a first-order filter) — held within ±``band`` of ``x``.
-
-    Returns (y, the new slope). Stable for 0 < gain < 1 and 0 ≤ trend_gain < 1 (Holt's
-    condition 0 < gain·trend_gain < 4 − 2 gain); on a ramp of x the trend makes the
-    steady-state lag vanish, where the first-order filter lags by slope·(1 − gain)/gain."""
-    pred = prev + slope
-    y = pred + gain * (x - pred)
-    y = x - band if y < x - band else (x + band if y > x + band else y)
-    return y, slope + trend_gain * (y - prev - slope)
 
 
 class IntegralSlidingModeObserver:
@@ -366,8 +352,13 @@ class IntegralSlidingModeObserver:
                     o += dev - band
                 elif dev < -band:
                     o += dev + band
-            if band_o > 0.0:
-                o, slope[i] = leash_smoother(d_out[i], slope[i], o, a_o, a_b, band_o)
+            if band_o > 0.0:  # slow filter (Holt's with a trend) on a leash of ±band_o
+                prev = d_out[i]
+                y = prev + slope[i] if a_b else prev  # without a trend the slope stays 0
+                y += a_o * (o - y)
+                o = o - band_o if y < o - band_o else (o + band_o if y > o + band_o else y)
+                if a_b:
+                    slope[i] += a_b * (o - prev - slope[i])
                 d_out[i] = o
             out[i] = o
         self.dq_hat[:] = x2
