@@ -190,6 +190,7 @@ class DriveLink:
         self.emcy_events: list[EmcyEvent] = []
         self.cycle = 0
         self.echo = sync_echo_supported(config.bus)
+        self.read_poll = config.loop.read_poll
         # Lockstep without echo: the plant ran between our SYNC and this read, so every frame
         # read in a cycle is that cycle's — no cut needed (and no echo frames to copy around).
         self._lockstep = config.loop.clock == "lockstep"
@@ -420,6 +421,10 @@ class DriveLink:
         while remaining > 0 and not (until_echo and echo_seen):
             if deadline is None:
                 msg = bus.recv(timeout=0)
+            elif self.read_poll:  # busy-poll: no wake-up latency when the frame lands
+                msg = bus.recv(timeout=0)
+                if msg is None and time.monotonic() < deadline:
+                    continue
             else:
                 left = deadline - time.monotonic()
                 msg = bus.recv(timeout=left) if left > 0 else bus.recv(timeout=0)

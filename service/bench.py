@@ -29,6 +29,7 @@ import yaml
 
 from safehrc.config import PROJECT_ROOT, DaemonConfig
 from safehrc.errors import SafehrcError
+from safehrc.runtime.clock import sleep_until
 from safehrc.runtime.stats import Histogram
 
 BENCH_HOLD_CYCLES = 50
@@ -44,26 +45,48 @@ class BenchError(SafehrcError):
     """A benchmark could not run (e.g. no permission for a network namespace)."""
 
 
-def bare_sleep_loop(period_s: float, seconds: float) -> dict[str, float]:
-    """Wake latency [µs] of a loop that only sleeps to absolute deadlines."""
-    hist = Histogram()
+def sleep_loop(
+    period_s: float, seconds: float, *, busy_s: float = 0.0, spin_s: float = 0.0
+) -> dict[str, Any]:
+    """A loop that sleeps to absolute deadlines (as the daemon's clock does, ``spin_s`` as
+    ``loop.spin_us``) and then, with ``busy_s`` > 0, keeps the CPU busy that long — a
+    stand-in cycle with no I/O. Overruns are counted as the daemon counts them: the cycle
+    ended after the next deadline; a wake-up a whole period late skips the lost slots and
+    keeps the phase. Returns wake latency and cycle end [µs] (from the deadline), overruns."""
+    wake = Histogram()
+    cycle_end = Histogram()
+    overruns = 0
     deadline = time.monotonic() + period_s
     end = deadline + seconds
     while deadline < end:
-        while (left := deadline - time.monotonic()) > 0:
-            time.sleep(left)
-        hist.add((time.monotonic() - deadline) * 1e6)
+        sleep_until(deadline, spin_s)
+        woke = time.monotonic()
+        late = woke - deadline
+        wake.add(late * 1e6)
+        if late >= period_s:
+            deadline += period_s * int(late / period_s)  # skip the lost slots, keep phase
+        while (now := time.monotonic()) < woke + busy_s:
+            pass
+        cycle_end.add((now - deadline) * 1e6)
+        if now > deadline + period_s:
+            overruns += 1
         deadline += period_s
-    return hist.summary()
+    return {
+        "wake_latency_us": wake.summary(),
+        "cycle_end_us": cycle_end.summary(),
+        "overruns": overruns,
+        "busy_us": round(busy_s * 1e6, 1),
+        "spin_us": round(spin_s * 1e6, 1),
+    }
 
 
-def _baseline(config: DaemonConfig, seconds: float) -> dict[str, Any]:
-    """The bare sleep loop under the same SCHED_FIFO priority the daemon asks for (if granted)."""
+def _under_policy(config: DaemonConfig, run: Callable[[], dict[str, Any]]) -> dict[str, Any]:
+    """``run()`` under the SCHED_FIFO priority the daemon asks for (if granted)."""
     from safehrc.runtime.realtime import reset_scheduler, sched_fifo
 
     granted = sched_fifo(config.realtime.priority)
     try:
-        result: dict[str, Any] = dict(bare_sleep_loop(config.period_s, seconds))
+        result = run()
     finally:
         reset_scheduler()
     result["policy"] = granted.detail if granted.ok else f"SCHED_OTHER ({granted.detail})"
@@ -222,7 +245,9 @@ def bench_loop(
         "rate_hz": config.loop.rate_hz,
     }
     log(f"bench loop: bare sleep loop {seconds:g} s (with the daemon's scheduling policy)")
-    figures["baseline_wake_latency_us"] = _baseline(config, seconds)
+    bare = _under_policy(config, lambda: sleep_loop(config.period_s, seconds))
+    figures["baseline_wake_latency_us"] = {**bare["wake_latency_us"], "policy": bare["policy"]}
+    figures["baseline_overruns"] = bare["overruns"]
     # A shared build machine stalls the plant process for a few ms now and then; with the
     # production hold budget (3 cycles) that is a FAULT, and the rest of the run would measure
     # a faulted loop. The benchmark measures the NOMINAL loop, so it widens the budget (and
@@ -249,6 +274,17 @@ def bench_loop(
         "realtime": summary.get("realtime_report", []),
     }
     figures["bus_load_pct"] = {ch: b["load_pct"] for ch, b in summary["bus"].items()}
+    # The machine's floor for a cycle this long: the sleep loop, woken as the daemon is, then
+    # busy for the daemon's median wake-up → RPDO time. Its overruns are what stalls of this
+    # machine do to any cycle of that length; the daemon's excess over them is its own jitter.
+    busy_us = max(0.0, loop["cycle_end_us"]["p50"] - loop["wake_latency_us"]["p50"])
+    log(f"bench loop: the sleep loop busy {busy_us:.0f} µs per cycle, {seconds:g} s")
+    spin_s = config.loop.spin_us * 1e-6
+    figures["busy_loop"] = _under_policy(
+        config,
+        lambda: sleep_loop(config.period_s, seconds, busy_s=busy_us * 1e-6, spin_s=spin_s),
+    )
+    figures["daemon"]["cycle_end_us"] = loop["cycle_end_us"]
     log("bench loop: lockstep speed")
     figures["lockstep"] = lockstep_speed(config)
     figures["goals"] = loop_goals(figures)
@@ -285,6 +321,10 @@ def _print_table(f: dict[str, Any]) -> None:
     w = d["wake_latency_us"]
     rows.append(("wake latency", f"{w['p50']:.0f}", f"{w['p99']:.0f}", f"{w['max']:.0f}"))
     rows.append(("baseline wake", f"{base['p50']:.0f}", f"{base['p99']:.0f}", f"{base['max']:.0f}"))
+    e = d["cycle_end_us"]
+    rows.append(("cycle end", f"{e['p50']:.0f}", f"{e['p99']:.0f}", f"{e['max']:.0f}"))
+    b = f["busy_loop"]["cycle_end_us"]
+    rows.append(("busy-loop end", f"{b['p50']:.0f}", f"{b['p99']:.0f}", f"{b['max']:.0f}"))
     for row in rows:
         print(f"{row[0]:<16}{row[1]:>10}{row[2]:>10}{row[3]:>10}")
     late = sum(x["tpdo_late"] for x in d["drives"])
@@ -292,6 +332,10 @@ def _print_table(f: dict[str, Any]) -> None:
     print(
         f"cycles {d['cycles']}, overruns {d['overruns']}, skipped slots {d['skipped_slots']}, "
         f"late TPDOs {late}, lost TPDOs {lost}, mode {d['mode']}"
+    )
+    print(
+        f"overruns of the bare sleep loop {f['baseline_overruns']}, of the sleep loop busy "
+        f"{f['busy_loop']['busy_us']:g} µs per cycle {f['busy_loop']['overruns']}"
     )
     for fault in d["faults"]:
         print(f"fault at {fault['t_s']:.3f} s: {fault['fault']}: {fault['message']}")
@@ -305,25 +349,6 @@ def _print_table(f: dict[str, Any]) -> None:
 # --------------------------------------------------------------------------------- soak
 SOAK_RSS_GROWTH_KB = 1024
 SOAK_OVERRUN_RATIO = 1.2
-
-
-def bare_loop_overruns(period_s: float, seconds: float) -> dict[str, Any]:
-    """The bare sleep loop with overruns counted as the daemon counts them: a wake-up later
-    than one period after its deadline (the slot is lost)."""
-    hist = Histogram()
-    overruns = 0
-    deadline = time.monotonic() + period_s
-    end = deadline + seconds
-    while deadline < end:
-        while (left := deadline - time.monotonic()) > 0:
-            time.sleep(left)
-        late = time.monotonic() - deadline
-        hist.add(late * 1e6)
-        if late > period_s:
-            overruns += 1
-            deadline += period_s * int(late / period_s)  # skip the lost slots, keep phase
-        deadline += period_s
-    return {"wake_latency_us": hist.summary(), "overruns": overruns}
 
 
 def bench_soak(
@@ -349,7 +374,7 @@ def bench_soak(
     log(f"bench soak: bare sleep loop {seconds:g} s")
     granted = sched_fifo(config.realtime.priority)
     try:
-        bare = bare_loop_overruns(config.period_s, seconds)
+        bare = sleep_loop(config.period_s, seconds)
     finally:
         reset_scheduler()
     loop = summary["loop"]

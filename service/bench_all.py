@@ -312,6 +312,8 @@ def _loop_rows(f: dict[str, Any]) -> list[Row]:
     d = f.get("daemon", {})
     c, w = d.get("compute_us", {}), d.get("wake_latency_us", {})
     base = f.get("baseline_wake_latency_us", {})
+    busy = f.get("busy_loop", {})
+    e, be = d.get("cycle_end_us", {}), busy.get("cycle_end_us", {})
     ls = f.get("lockstep", {})
     return [
         Row(
@@ -330,11 +332,19 @@ def _loop_rows(f: dict[str, Any]) -> list[Row]:
         ),
         Row(
             "loop",
-            "overruns / skipped slots / cycles; final mode",
+            "overruns / skipped slots / cycles; final mode (baseline: bare sleep loop's overruns)",
             "—",
-            "—",
+            fmt(f.get("baseline_overruns")),
             f"{fmt(d.get('overruns'))} / {fmt(d.get('skipped_slots'))} / {fmt(d.get('cycles'))}; "
             f"{d.get('mode', '—')}",
+        ),
+        Row(
+            "loop",
+            "cycle end p50 / p99 [µs] after the deadline (RPDOs out); overruns (baseline: a "
+            "sleep loop busy for the daemon's median cycle)",
+            "—",
+            f"{fmt([be.get('p50'), be.get('p99')])}; {fmt(busy.get('overruns'))}",
+            f"{fmt([e.get('p50'), e.get('p99')])}; {fmt(d.get('overruns'))}",
         ),
         Row(
             "loop",

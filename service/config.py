@@ -63,6 +63,18 @@ class LoopConfig:
     read_deadline_us: float = param(
         700.0, units="µs", gt=0, doc="TPDOs later than this after SYNC are late (held)"
     )
+    spin_us: float = param(
+        0.0,
+        units="µs",
+        ge=0,
+        doc="sync: loop: sleep to this long before each deadline, then busy-wait to it (wake "
+        "latency ≈ 0 for that share of a core; 0 = sleep all the way)",
+    )
+    read_poll: bool = param(
+        False,
+        doc="busy-poll the bus for the TPDOs up to read_deadline_us instead of blocking in the "
+        "socket (the cycle's CPU stays awake between SYNC and the last TPDO)",
+    )
     duration_s: float | None = param(None, units="s", gt=0, doc="stop after this (run only)")
 
 
@@ -537,6 +549,13 @@ def validate_config(config: DaemonConfig) -> None:
     validate_task(config.task, n, file, "task")
     validate_observer(config.observer, n, config.period_s, file)
     validate_constraints(config, n, file)
+    if config.loop.spin_us * 1e-6 >= config.period_s:
+        raise ConfigError(
+            file,
+            "loop.spin_us",
+            f"a spin shorter than the period ({config.period_s * 1e6:g} µs)",
+            config.loop.spin_us,
+        )
     if config.loop.read_deadline_us * 1e-6 >= config.period_s:
         raise ConfigError(
             file,

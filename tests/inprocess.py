@@ -32,7 +32,15 @@ def slow_realtime_config(**supervisor: Any) -> DaemonConfig:
         bus=dataclasses.replace(config.bus, interface="virtual", channel=channel),
         joints=tuple(dataclasses.replace(j, channel=None) for j in config.joints),
         loop=dataclasses.replace(
-            config.loop, clock="realtime", rate_hz=RATE_HZ, sync="loop", read_deadline_us=10_000.0
+            config.loop,
+            clock="realtime",
+            rate_hz=RATE_HZ,
+            sync="loop",
+            read_deadline_us=10_000.0,
+            # the plant answers from a thread of this process: a cycle busy-polling for its
+            # frames would hold the GIL it needs (tests/test_realtime_faults.py polls anyway)
+            spin_us=0.0,
+            read_poll=False,
         ),
         supervisor=dataclasses.replace(config.supervisor, **supervisor),
         controller=dataclasses.replace(config.controller, kind="pd", kp=4.0, kd=3.0),

@@ -89,3 +89,42 @@ def test_config_round_trips_through_yaml(tmp_path):
     import dataclasses
 
     assert dataclasses.replace(again, source="") == dataclasses.replace(config, source="")
+
+
+@pytest.mark.parametrize("spin_s", [0.0, 0.002])
+def test_sleep_until_never_returns_before_the_deadline(spin_s):
+    import time
+
+    from safehrc.runtime.clock import sleep_until
+
+    for k in range(20):
+        deadline = time.monotonic() + 0.0005 * k
+        sleep_until(deadline, spin_s)
+        assert time.monotonic() >= deadline
+
+
+def test_sleep_loop_counts_a_cycle_longer_than_the_period_as_an_overrun():
+    """busy 1.5 T after each wake-up: every cycle ends after the next deadline (whatever the
+    machine's timing), and the loop keeps its phase without making up lost slots."""
+    from safehrc.bench import sleep_loop
+
+    period, seconds = 0.002, 0.1
+    r = sleep_loop(period, seconds, busy_s=1.5 * period)
+    cycles = r["cycle_end_us"]["count"]
+    assert r["overruns"] == cycles
+    assert r["cycle_end_us"]["p50"] >= 1.5 * period * 1e6
+    assert cycles <= seconds / (1.5 * period) + 1  # never more cycles than fit
+    idle = sleep_loop(period, seconds)
+    assert idle["cycle_end_us"]["count"] == idle["wake_latency_us"]["count"]
+
+
+def test_a_spin_as_long_as_the_period_is_refused(tmp_path):
+    from safehrc.errors import ConfigError
+
+    text = (PROJECT_ROOT / "config/planar3.yaml").read_text()
+    assert "spin_us: 200" in text
+    text = text.replace("spin_us: 200", "spin_us: 1000")
+    path = tmp_path / "spin.yaml"
+    path.write_text(text)
+    with pytest.raises(ConfigError, match=r"loop\.spin_us"):
+        load_config(path)

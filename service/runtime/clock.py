@@ -71,10 +71,13 @@ class RealtimeClock:
 
     realtime = True
 
-    def __init__(self, period_s: float, read_deadline_s: float, sync: str = "loop") -> None:
+    def __init__(
+        self, period_s: float, read_deadline_s: float, sync: str = "loop", spin_s: float = 0.0
+    ) -> None:
         self.period_s = period_s
         self.read_deadline_s = read_deadline_s
         self.sync = sync
+        self.spin_s = spin_s
         self.next_deadline = 0.0
         self._slot_start = 0.0
         self._tasks: list[can.broadcastmanager.CyclicSendTaskABC] = []
@@ -90,7 +93,7 @@ class RealtimeClock:
         if self.sync == "periodic":
             return self._begin_periodic(link, stats)
         deadline = self.next_deadline
-        _sleep_until(deadline)
+        sleep_until(deadline, self.spin_s)
         now = time.monotonic()
         stats.wake_latency.add((now - deadline) * 1e6)
         late = now - deadline
@@ -115,7 +118,9 @@ class RealtimeClock:
 
     def end_cycle(self, stats: LoopStats) -> None:
         """An overrun: the cycle's RPDOs went out after the next SYNC was due."""
-        stats.note_overrun(time.monotonic() > self._slot_start + self.period_s)
+        late = time.monotonic() - self._slot_start
+        stats.cycle_end.add(late * 1e6)
+        stats.note_overrun(late > self.period_s)
 
     def stop(self) -> None:
         for task in self._tasks:
@@ -123,10 +128,12 @@ class RealtimeClock:
         self._tasks.clear()
 
 
-def _sleep_until(deadline: float) -> None:
-    """Sleep to an absolute monotonic deadline (re-sleeping on early wake-ups)."""
-    while True:
-        left = deadline - time.monotonic()
-        if left <= 0:
-            return
-        time.sleep(left)
+def sleep_until(deadline: float, spin_s: float = 0.0) -> None:
+    """Sleep to an absolute monotonic deadline (re-sleeping on early wake-ups); with
+    ``spin_s`` > 0 sleep to ``spin_s`` before it and busy-wait the rest: a sleeping CPU (a
+    virtual one above all) takes tens to hundreds of µs to run the thread again, a spinning
+    one none."""
+    while (left := deadline - time.monotonic()) > spin_s:
+        time.sleep(left - spin_s)
+    while time.monotonic() < deadline:
+        pass

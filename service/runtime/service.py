@@ -81,7 +81,10 @@ def _run(
     duration = duration_s if duration_s is not None else config.loop.duration_s
     notifier = Notifier()
     pacer = WatchdogPacer(notifier)
-    clock = RealtimeClock(config.period_s, config.loop.read_deadline_us * 1e-6, config.loop.sync)
+    loop = config.loop
+    clock = RealtimeClock(
+        config.period_s, loop.read_deadline_us * 1e-6, loop.sync, spin_s=loop.spin_us * 1e-6
+    )
     telemetry = telemetry_service(config, log=log)  # an insecure secret fails here, exit 2
     with open_buses(config) as buses, telemetry:
         daemon = Daemon(

@@ -65,6 +65,7 @@ class LoopStats:
     def __init__(self) -> None:
         self.stage = {name: Histogram() for name in STAGES}
         self.wake_latency = Histogram()
+        self.cycle_end = Histogram()  # slot start → RPDOs written (realtime); > T = overrun
         self.overruns = 0
         self.overrun_streak = 0
         self.max_overrun_streak = 0
@@ -87,5 +88,6 @@ class LoopStats:
             "skipped_slots": self.skipped_slots,
             "compute_us": self.stage["compute"].summary(),
             "wake_latency_us": self.wake_latency.summary(),
+            "cycle_end_us": self.cycle_end.summary(),
             "stages_us": {name: h.summary() for name, h in self.stage.items()},
         }
