@@ -154,8 +154,9 @@ def test_non_finite_estimate_faults_in_the_same_cycle(monkeypatch: pytest.Monkey
 @pytest.mark.parametrize("cycles", [1, 5, None])
 def test_tpdo_loss_is_held_within_budget_then_faults(cycles):
     """TPDO loss of 1 cycle, 5 cycles and for good on every drive, hold budget 50: the held
-    joints are extrapolated linearly from the last velocity estimate (no feedback through
-    the observer, which would diverge) and the fault comes at budget + 1 cycles."""
+    joints take the observer's prediction (its model carried on, τ̂_d held) — within the
+    encoder's resolution of the true q for 5 cycles, within 1 mrad for 50 — the encoder's
+    return makes no τ̂_d spike, and the fault comes at budget + 1 cycles."""
     hold = 50
     config = dataclasses.replace(
         CONFIG, supervisor=dataclasses.replace(CONFIG.supervisor, tpdo_hold_cycles=hold)
@@ -165,16 +166,42 @@ def test_tpdo_loss_is_held_within_budget_then_faults(cycles):
         FaultSpec(kind="drop_tpdo", node=n, start_s=1.0, duration_s=duration) for n in (1, 2, 3)
     ]
     result = _run(*faults, config=config)
-    tel = result.telemetry
+    tel, truth = result.telemetry, result.truth
     k0 = int(np.flatnonzero(tel["fresh_mask"] != 0b111)[0])  # the first cycle without TPDOs
+    held = slice(k0, k0 + (hold if cycles is None else cycles))
+    rows = np.searchsorted(truth["t"], tel["t"][held] - 1e-9)
+    error = np.abs(tel["q"][held] - truth["q"][rows])
+    tau_hat = tel["tau_ext_hat"]
+    assert np.all(tau_hat[held] == tau_hat[k0 - 1])  # held, not fed the prediction's error
     if cycles is not None:
         assert result.metrics["faults"] == []
         assert all(d["tpdo_missing"] == cycles for d in result.metrics["drives"])
+        assert error.max() < 2 * np.pi / (2000 * 100)  # one count of the 2000 × 1:100 encoder
+        after = slice(k0 + cycles, k0 + cycles + 60)
+        assert np.abs(tau_hat[after]).max() < 0.5  # no spike (the CDI's gate is ≈ 2 N·m)
         return
+    assert error.max() < 1e-3
     fault = _only_fault(result, "tpdo_timeout")
     assert abs(fault["t_s"] - (tel["t"][k0] + hold * T)) < 1e-9  # the (budget + 1)-th missing
-    held = tel["q"][k0 : k0 + hold]
-    slope = (held[-1] - held[0]) / ((hold - 1) * T)
-    np.testing.assert_allclose(slope, tel["dq_hat"][k0 - 1], atol=1e-9)  # linear, frozen q̂̇
-    assert np.abs(held - tel["q"][k0 - 1]).max() < 0.1
     _assert_safe_after(result, fault["t_s"])
+
+
+@pytest.mark.parametrize("kind", ["momentum", "finite_difference"])
+def test_every_observer_kind_predicts_through_a_tpdo_loss(kind):
+    """The baseline observers hold a 5-cycle TPDO loss as the ISMO does (the test above):
+    each ``predict``s the held joints within the encoder's resolution and holds τ̂_d."""
+    config = dataclasses.replace(CONFIG, observer=dataclasses.replace(CONFIG.observer, kind=kind))
+    faults = [FaultSpec(kind="drop_tpdo", node=n, start_s=1.0, duration_s=5 * T) for n in (1, 2)]
+    config = dataclasses.replace(
+        config, supervisor=dataclasses.replace(config.supervisor, tpdo_hold_cycles=10)
+    )
+    result = _run(*faults, config=config)
+    assert result.metrics["faults"] == []
+    tel, truth = result.telemetry, result.truth
+    k0 = int(np.flatnonzero(tel["fresh_mask"] != 0b111)[0])
+    held = slice(k0, k0 + 5)
+    assert np.all(tel["fresh_mask"][held] == 0b100)  # joint 3 stays measured
+    rows = np.searchsorted(truth["t"], tel["t"][held] - 1e-9)
+    error = np.abs(tel["q"][held] - truth["q"][rows])
+    assert error.max() < 2 * np.pi / (2000 * 100)
+    assert np.all(tel["tau_ext_hat"][held] == tel["tau_ext_hat"][k0 - 1])

@@ -11,7 +11,9 @@ simulated plant serving from a thread, at 50 Hz (a 20 ms period leaves the norma
 
 from __future__ import annotations
 
+import dataclasses
 import time
+from typing import Any
 
 import numpy as np
 import pytest
@@ -30,18 +32,25 @@ LIMIT = 5  # overrun_limit
 STALL_FROM = 40  # estimator call at which the stall starts (the arm is NOMINAL by then)
 
 
-def _config() -> DaemonConfig:
-    return slow_realtime_config(tpdo_hold_cycles=10, overrun_limit=LIMIT)
+SPINNING = {"spin_us": 2000.0, "read_poll": True}  # loop.*: busy-wait the wake and the read
+
+
+def _config(**loop: Any) -> DaemonConfig:
+    config = slow_realtime_config(tpdo_hold_cycles=10, overrun_limit=LIMIT)
+    return dataclasses.replace(config, loop=dataclasses.replace(config.loop, **loop))
 
 
 def _run(
-    stall_cycles: int, monkeypatch: pytest.MonkeyPatch, faults: tuple[FaultSpec, ...] = ()
+    stall_cycles: int,
+    monkeypatch: pytest.MonkeyPatch,
+    faults: tuple[FaultSpec, ...] = (),
+    **loop: Any,
 ) -> tuple[Daemon, SimulatedPlant]:
-    config = _config()
+    config = _config(**loop)
     real = daemon_module.make_estimator
 
     class Stalling:
-        """The real estimator, asleep for 1.5 periods on ``stall_cycles`` calls in a row."""
+        """The real estimator, asleep for 1.5 periods on ``stall_cycles`` cycles in a row."""
 
         def __init__(self, inner):
             self.inner = inner
@@ -50,16 +59,28 @@ def _run(
         def __getattr__(self, name):
             return getattr(self.inner, name)
 
-        def update(self, q, tau):
+        def _stall(self):
             self.calls += 1
             if STALL_FROM <= self.calls < STALL_FROM + stall_cycles:
                 time.sleep(1.5 * T)
+
+        def update(self, q, tau):
+            self._stall()
             self.inner.update(q, tau)
+
+        def predict(self, tau):  # a cycle that holds a late TPDO stalls as well
+            self._stall()
+            return self.inner.predict(tau)
 
     monkeypatch.setattr(daemon_module, "make_estimator", lambda c, m: Stalling(real(c, m)))
     scenario = skeleton_scenario(3.0, faults=faults)
     with serving_plant(config, scenario) as plant, open_buses(config) as daemon_buses:
-        clock = RealtimeClock(config.period_s, config.loop.read_deadline_us * 1e-6, "loop")
+        clock = RealtimeClock(
+            config.period_s,
+            config.loop.read_deadline_us * 1e-6,
+            "loop",
+            spin_s=config.loop.spin_us * 1e-6,
+        )
         daemon = Daemon(config, daemon_buses, clock, record_capacity=1000)
         daemon.configure()
         daemon.activate()
@@ -69,8 +90,9 @@ def _run(
     return daemon, plant
 
 
-def test_a_short_overrun_burst_is_counted_and_the_arm_carries_on(monkeypatch):
-    daemon, _ = _run(LIMIT - 2, monkeypatch)
+@pytest.mark.parametrize("loop", [{}, SPINNING], ids=["sleeping", "spinning"])
+def test_a_short_overrun_burst_is_counted_and_the_arm_carries_on(monkeypatch, loop):
+    daemon, _ = _run(LIMIT - 2, monkeypatch, **loop)
     assert [e for e in daemon.events if e["kind"] == "fault"] == []
     assert daemon.stats.overruns >= LIMIT - 2
     assert daemon.stats.max_overrun_streak < LIMIT
@@ -94,12 +116,14 @@ def test_a_burst_as_long_as_the_limit_faults_with_zero_torque(monkeypatch):
     assert plant.cycle >= len(t)  # the plant kept answering: the fault is the cycle's own
 
 
-def test_late_tpdos_are_never_the_current_reading(monkeypatch):
+@pytest.mark.parametrize("loop", [{}, SPINNING], ids=["sleeping", "spinning"])
+def test_late_tpdos_are_never_the_current_reading(monkeypatch, loop):
     """Node 2 answers one SYNC late for 6 cycles (hold budget 10): its readings are counted
-    late and extrapolated by their age, so the cycle's q stays on the true q; then on time."""
+    late and extrapolated by their age, so the cycle's q stays on the true q; then on time.
+    The same with the wake and the TPDO wait busy-polled (``loop.spin_us``, ``read_poll``)."""
     start = 1.0
     delay = FaultSpec(kind="delay_tpdo", node=2, start_s=start, duration_s=6 * T, cycles=1)
-    daemon, plant = _run(0, monkeypatch, (delay,))
+    daemon, plant = _run(0, monkeypatch, (delay,), **loop)
     assert [e for e in daemon.events if e["kind"] == "fault"] == []
     rec, truth = daemon.recorder.arrays(), plant.truth.arrays()
     t, fresh = rec["t"], rec["fresh_mask"]

@@ -6,6 +6,9 @@ not care which one runs (``observer.kind``):
     update(q, tau_applied) -> None     q [rad] (n,) of this cycle's encoders; tau_applied [N·m]
                                        (n,) the joint torque the drives applied over the period
                                        that ended at this cycle's SYNC
+    predict(tau_applied) -> q̂          a cycle without every encoder (a TPDO held): advance on
+                                       the model alone, τ̂_d held; q̂ [rad] (n,) the predicted
+                                       position (for the held joints)
     dq_hat       [rad/s] (n,)          velocity estimate (the controller's q̇)
     tau_ext_hat  [N·m] (n,)            external torque estimate τ̂_d (zeros if not estimated)
 
@@ -30,6 +33,7 @@ class Estimator(Protocol):
     tau_ext_hat: np.ndarray
 
     def update(self, q: np.ndarray, tau_applied: np.ndarray) -> object: ...
+    def predict(self, tau_applied: np.ndarray) -> np.ndarray: ...
 
 
 def friction_estimate(observer: ObserverConfig) -> FrictionModel | None:

@@ -32,6 +32,7 @@ class VelocitySource(Protocol):
     dq_hat: np.ndarray
 
     def update(self, q: np.ndarray, tau_applied: np.ndarray) -> object: ...
+    def predict(self, tau_applied: np.ndarray) -> np.ndarray: ...
 
 
 class MomentumObserver:
@@ -91,3 +92,13 @@ class MomentumObserver:
             self.tau_ext_hat += rho
         self._p, self._p_prev = self._p_prev, self._p
         self._beta, self._beta_prev = self._beta_prev, self._beta
+
+    def predict(self, tau_applied: FloatArray) -> FloatArray:
+        """A period without this cycle's encoders: the velocity source predicts (its
+        ``predict``), r is held, and p, β move to the predicted state so that the next
+        ``update``'s momentum difference starts from it. Returns the predicted q [rad] (n,)."""
+        q = self.velocity.predict(tau_applied)
+        self._momentum_terms(q, self.velocity.dq_hat)
+        self._p, self._p_prev = self._p_prev, self._p
+        self._beta, self._beta_prev = self._beta_prev, self._beta
+        return q

@@ -45,3 +45,9 @@ class FilteredDifference:
         self._raw *= self.gain
         self.dq_hat += self._raw
         return self.dq_hat
+
+    def predict(self, tau_applied: np.ndarray | None = None) -> np.ndarray:
+        """A period without this cycle's encoders: q moves on at q̂̇ (no model here), q̂̇
+        held. Returns the predicted q [rad] (n,); the next ``update`` differences from it."""
+        self._q_prev += self.period_s * self.dq_hat
+        return self._q_prev

@@ -117,9 +117,6 @@ class Daemon:
         self._tau_sent = np.zeros((2, n))
         self._measuring = False
         self._q_used = np.zeros(n)
-        self._hold_cycles = config.supervisor.tpdo_hold_cycles
-        self._streak_used = np.zeros(n, dtype=np.int64)
-        self._dq_frozen = np.zeros(n)  # q̂̇ of each joint's last cycle with its encoder
         self._fresh_bits = 1 << np.arange(n, dtype=np.int64)  # fresh TPDO mask, bit j = joint j
         self.mode = Mode.ENABLING
         self.events: list[dict[str, Any]] = []
@@ -171,15 +168,13 @@ class Daemon:
         t0 = time.perf_counter_ns()
         self.link.collect(deadline)
         t1 = time.perf_counter_ns()
-        q = self._measured_q(self.link.decode())
+        q = self.link.decode()
         t2 = time.perf_counter_ns()
         if self._measuring or self.link.ever_received.all():
             # Start the estimator only once every encoder has reported: before that q holds
             # zeros, and an observer started from them sees a jump of q(0)/T (hundreds of rad/s).
             self._measuring = True
-            self.estimator.update(q, self._tau_sent[self.link.cycle % 2])
-            self._estimated_cycles += 1
-            np.copyto(self._dq_frozen, self.estimator.dq_hat, where=self.link.fresh)
+            q = self._estimate(q, self._tau_sent[self.link.cycle % 2])
         dq_hat = self.estimator.dq_hat
         t3 = time.perf_counter_ns()
         if self.cdi is not None and self._estimated_cycles > self._cdi_warmup_cycles:
@@ -219,23 +214,28 @@ class Daemon:
             self._report_fault(self._fault)
             self._fault = None
 
-    def _measured_q(self, q_held: np.ndarray) -> np.ndarray:
-        """Joint angles [rad] (n,) for this cycle: a joint without this cycle's TPDO (held
-        within the budget) is extrapolated linearly from its newest sample, q + q̂̇₀ T · age
-        (``link.sample_age``: cycles since the SYNC that sample answers), so that
-        neither the observer nor the controller sees the arm stop dead.
+    def _estimate(self, q_held: np.ndarray, tau_applied: np.ndarray) -> np.ndarray:
+        """Run the estimator; return the joint angles [rad] (n,) the cycle uses.
 
-        q̂̇₀ is the velocity estimate of the last cycle that had the joint's encoder: the
-        observer fed with its own extrapolation would close a loop on itself, q̂̇ → q → q̂̇,
-        and diverge within tens of cycles (measured: 20 ms with a hold budget of 50)."""
+        With every encoder of this cycle: the measurement, and the estimator's ``update``. A
+        joint without this cycle's TPDO (held within the budget; beyond it the cycle is in
+        FAULT) takes the estimator's ``predict``-ed position instead — the model carried one
+        period on, τ̂_d held — so that neither the observer nor the controller sees the arm
+        stop dead, and the encoder's return is a small correction. Extrapolating at constant
+        velocity instead (q + q̂̇₀ T · age) drifted as the arm accelerated, 0.15 mrad after 12
+        held cycles at 2 rad/s², and the observer, fed that drift, made it an 11 N·m τ̂_d
+        spike (a false collision) and a 10 N·m torque kick on the encoder's return; its
+        second-order form (the acceleration frozen too) drifted further as the torque moved on.
+        """
+        estimator = self.estimator
+        self._estimated_cycles += 1
         link = self.link
-        if not self._measuring or link.fresh.all():
+        if link.fresh.all() or self._estimated_cycles <= 2:  # an estimator starts on measurements
+            estimator.update(q_held, tau_applied)
             return q_held
-        # within the hold budget only: beyond it the cycle is in FAULT
-        np.minimum(link.sample_age, self._hold_cycles, out=self._streak_used)
-        np.multiply(self._dq_frozen, self._streak_used, out=self._q_used)
-        self._q_used *= self.config.period_s
-        self._q_used += q_held
+        predicted = estimator.predict(tau_applied)
+        np.copyto(self._q_used, q_held)
+        np.copyto(self._q_used, predicted, where=~link.fresh)
         return self._q_used
 
     def _control(self, q: np.ndarray, dq_hat: np.ndarray) -> np.ndarray:
