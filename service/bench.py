@@ -395,6 +395,7 @@ def bench_soak(
             "wake_latency_us": loop["wake_latency_us"],
             "bare_wake_latency_us": bare["wake_latency_us"],
             "compute_us": loop["compute_us"],
+            "cycle_end_us": loop["cycle_end_us"],
             "tpdo_hold_cycles": hold,
             "faults": summary.get("faults", []),
             "mode": summary["mode"],
