@@ -7,7 +7,7 @@ joints:
   - {name: j2, node_id: 2, counts_per_rev: 2000, gear_ratio: 100, rated_torque_nm: 0.513, torque_limit_nm: 60}
   - {name: j3, node_id: 3, counts_per_rev: 2000, gear_ratio: 100, rated_torque_nm: 0.513, torque_limit_nm: 60}
 # spin_us / read_poll: the cycle busy-waits the last 200 µs to each deadline and polls for the
-# TPDOs (wake latency ≈ 0; ≈ 2.8× fewer overruns here, README "Loop"); it costs ≈ 40 % of
+# TPDOs (wake latency ≈ 0; ≈ 2.8× fewer overruns here, README "How the cycle works"); ≈ 40 % of
 # the cycle's core, so give the daemon an isolated one (systemd/README.md, CPUAffinity)
 loop: {rate_hz: 1000, clock: realtime, sync: loop, read_deadline_us: 700, spin_us: 200,
        read_poll: true}

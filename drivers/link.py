@@ -57,7 +57,7 @@ class DriveStats:
     """Counters per drive, updated by the cycle (never reset while running)."""
 
     tpdo_fresh: int = 0  # cycles whose TPDO answered that cycle's SYNC
-    tpdo_missing: int = 0  # cycles without it by the read deadline (value extrapolated)
+    tpdo_missing: int = 0  # cycles without it by the read deadline (the observer predicts)
     tpdo_late: int = 0  # TPDOs that answered an older SYNC (arrived after its cycle)
     tpdo_lost: int = 0  # SYNCs never answered (lockstep, where that is certain)
     tpdo_unexpected: int = 0  # more TPDOs than SYNCs (a duplicate, or a foreign sender)
@@ -421,7 +421,8 @@ class DriveLink:
         while remaining > 0 and not (until_echo and echo_seen):
             if deadline is None:
                 msg = bus.recv(timeout=0)
-            elif self.read_poll:  # busy-poll: no wake-up latency when the frame lands
+            elif self.read_poll and not until_echo:  # busy-poll the TPDOs (not the idle
+                # wait for a periodic SYNC's echo): no wake-up latency when a frame lands
                 msg = bus.recv(timeout=0)
                 if msg is None and time.monotonic() < deadline:
                     continue

@@ -50,12 +50,15 @@ def sleep_loop(
 ) -> dict[str, Any]:
     """A loop that sleeps to absolute deadlines (as the daemon's clock does, ``spin_s`` as
     ``loop.spin_us``) and then, with ``busy_s`` > 0, keeps the CPU busy that long — a
-    stand-in cycle with no I/O. Overruns are counted as the daemon counts them: the cycle
-    ended after the next deadline; a wake-up a whole period late skips the lost slots and
-    keeps the phase. Returns wake latency and cycle end [µs] (from the deadline), overruns."""
+    stand-in cycle with no I/O. Deadlines are counted as the daemon's clock counts them: a
+    wake-up a whole period late skips the lost slots (``skipped_slots``, phase kept), and a
+    cycle that ends after the next deadline is an overrun. ``missed`` = both, the count
+    the soak compares (a bare loop, ``busy_s`` = 0, only ever loses slots). Returns wake
+    latency and cycle end [µs] (from the deadline) too."""
     wake = Histogram()
     cycle_end = Histogram()
     overruns = 0
+    skipped = 0
     deadline = time.monotonic() + period_s
     end = deadline + seconds
     while deadline < end:
@@ -64,7 +67,9 @@ def sleep_loop(
         late = woke - deadline
         wake.add(late * 1e6)
         if late >= period_s:
-            deadline += period_s * int(late / period_s)  # skip the lost slots, keep phase
+            lost = int(late // period_s)
+            skipped += lost
+            deadline += period_s * lost  # skip the lost slots, keep phase
         while (now := time.monotonic()) < woke + busy_s:
             pass
         cycle_end.add((now - deadline) * 1e6)
@@ -75,6 +80,8 @@ def sleep_loop(
         "wake_latency_us": wake.summary(),
         "cycle_end_us": cycle_end.summary(),
         "overruns": overruns,
+        "skipped_slots": skipped,
+        "missed": overruns + skipped,
         "busy_us": round(busy_s * 1e6, 1),
         "spin_us": round(spin_s * 1e6, 1),
     }
@@ -247,7 +254,7 @@ def bench_loop(
     log(f"bench loop: bare sleep loop {seconds:g} s (with the daemon's scheduling policy)")
     bare = _under_policy(config, lambda: sleep_loop(config.period_s, seconds))
     figures["baseline_wake_latency_us"] = {**bare["wake_latency_us"], "policy": bare["policy"]}
-    figures["baseline_overruns"] = bare["overruns"]
+    figures["baseline_missed"] = bare["missed"]
     # A shared build machine stalls the plant process for a few ms now and then; with the
     # production hold budget (3 cycles) that is a FAULT, and the rest of the run would measure
     # a faulted loop. The benchmark measures the NOMINAL loop, so it widens the budget (and
@@ -333,9 +340,12 @@ def _print_table(f: dict[str, Any]) -> None:
         f"cycles {d['cycles']}, overruns {d['overruns']}, skipped slots {d['skipped_slots']}, "
         f"late TPDOs {late}, lost TPDOs {lost}, mode {d['mode']}"
     )
+    busy = f["busy_loop"]
+    missed = d["overruns"] + d["skipped_slots"]
     print(
-        f"overruns of the bare sleep loop {f['baseline_overruns']}, of the sleep loop busy "
-        f"{f['busy_loop']['busy_us']:g} µs per cycle {f['busy_loop']['overruns']}"
+        f"missed deadlines (overruns + skipped slots): daemon {missed}, "
+        f"bare sleep loop {f['baseline_missed']}, the sleep loop busy {busy['busy_us']:g} µs "
+        f"per cycle {busy['missed']} ({busy['overruns']} + {busy['skipped_slots']})"
     )
     for fault in d["faults"]:
         print(f"fault at {fault['t_s']:.3f} s: {fault['fault']}: {fault['message']}")
@@ -352,14 +362,22 @@ SOAK_OVERRUN_RATIO = 1.2
 
 
 def bench_soak(
-    config: DaemonConfig, *, seconds: float, log: Callable[[str], None]
+    config: DaemonConfig,
+    *,
+    seconds: float,
+    log: Callable[[str], None],
+    bare_seconds: float | None = None,
 ) -> dict[str, Any]:
     """``safehrc bench soak``: the realtime daemon + plant processes for ``seconds``, then the
     bare sleep loop for as long (same run, same scheduling policy). Reports drift (cycles +
     skipped slots against elapsed time / T), RSS growth after the warm-up, overruns against
-    the bare loop's, wake-latency percentiles, and any fault."""
+    the bare loop's, wake-latency percentiles, and any fault. ``bare_seconds`` shortens the
+    bare loop (a 1-hour soak); its overruns are then scaled to the soak's length."""
     from safehrc.runtime.realtime import reset_scheduler, sched_fifo
 
+    bare_s = seconds if bare_seconds is None else min(seconds, bare_seconds)
+    if bare_s <= 0:  # before the soak, not after it
+        raise BenchError(f"the bare loop needs a positive duration, got {bare_s:g} s")
     figures: dict[str, Any] = {"machine": machine_info(), "seconds": seconds}
     hold = max(config.supervisor.tpdo_hold_cycles, BENCH_HOLD_CYCLES)  # as bench loop
     streak = max(config.supervisor.overrun_limit, BENCH_OVERRUN_LIMIT)
@@ -371,10 +389,10 @@ def bench_soak(
     )
     with tempfile.TemporaryDirectory(prefix="safehrc-soak-") as tmp:
         summary = two_process_run(bench_config, seconds, Path(tmp), log)
-    log(f"bench soak: bare sleep loop {seconds:g} s")
+    log(f"bench soak: bare sleep loop {bare_s:g} s")
     granted = sched_fifo(config.realtime.priority)
     try:
-        bare = sleep_loop(config.period_s, seconds)
+        bare = sleep_loop(config.period_s, bare_s)
     finally:
         reset_scheduler()
     loop = summary["loop"]
@@ -391,7 +409,9 @@ def bench_soak(
             "rss_kb": rss,
             "rss_growth_kb": growth,
             "overruns": loop["overruns"],
-            "bare_overruns": bare["overruns"],
+            "missed": loop["overruns"] + loop["skipped_slots"],
+            "bare_missed": bare["missed"],
+            "bare_seconds": bare_s,
             "wake_latency_us": loop["wake_latency_us"],
             "bare_wake_latency_us": bare["wake_latency_us"],
             "compute_us": loop["compute_us"],
@@ -402,20 +422,23 @@ def bench_soak(
             "policy": granted.detail if granted.ok else f"SCHED_OTHER ({granted.detail})",
         }
     )
+    missed = figures["missed"]
+    bare_missed = round(bare["missed"] * seconds / bare_s, 1)  # over the soak's length
     figures["goals"] = [
         {"goal": "no drift (|cycles + skipped − elapsed/T| ≤ 1)",
          "met": abs(slots - expected) <= 1.0, "value": figures["drift_cycles"]},
         {"goal": "RSS growth < 1 MB", "met": growth < SOAK_RSS_GROWTH_KB, "value": growth},
         {
-            "goal": "overruns ≤ 1.2 × the bare loop's",
-            "met": loop["overruns"] <= SOAK_OVERRUN_RATIO * max(1, bare["overruns"]),
-            "value": {"daemon": loop["overruns"], "bare": bare["overruns"]},
+            "goal": "missed deadlines (overruns + skipped slots) ≤ 1.2 × the bare loop's",
+            "met": missed <= SOAK_OVERRUN_RATIO * max(1.0, bare_missed),
+            "value": {"daemon": missed, "bare": bare["missed"], "bare_scaled": bare_missed},
         },
     ]  # fmt: skip
     w, b = figures["wake_latency_us"], figures["bare_wake_latency_us"]
     print(f"soak {seconds:g} s: {loop['cycles']} cycles, {loop['skipped_slots']} skipped, "
-          f"drift {figures['drift_cycles']} cycles; RSS growth {growth} KiB; overruns "
-          f"{loop['overruns']} (bare loop {bare['overruns']}); mode {summary['mode']}")  # fmt: skip
+          f"drift {figures['drift_cycles']} cycles; RSS growth {growth} KiB; missed deadlines "
+          f"{missed} ({loop['overruns']} overruns + {loop['skipped_slots']} skipped; bare loop "
+          f"{bare['missed']} in {bare_s:g} s); mode {summary['mode']}")  # fmt: skip
     print(f"wake latency p50/p99/max µs: daemon {w['p50']:.0f}/{w['p99']:.0f}/{w['max']:.0f}, "
           f"bare {b['p50']:.0f}/{b['p99']:.0f}/{b['max']:.0f}")  # fmt: skip
     for g in figures["goals"]:

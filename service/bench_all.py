@@ -332,19 +332,21 @@ def _loop_rows(f: dict[str, Any]) -> list[Row]:
         ),
         Row(
             "loop",
-            "overruns / skipped slots / cycles; final mode (baseline: bare sleep loop's overruns)",
+            "missed deadlines = overruns + skipped slots / cycles; final mode (baseline: bare "
+            "sleep loop)",
             "—",
-            fmt(f.get("baseline_overruns")),
-            f"{fmt(d.get('overruns'))} / {fmt(d.get('skipped_slots'))} / {fmt(d.get('cycles'))}; "
+            fmt(f.get("baseline_missed")),
+            f"{fmt(d.get('overruns'))} + {fmt(d.get('skipped_slots'))} / {fmt(d.get('cycles'))}; "
             f"{d.get('mode', '—')}",
         ),
         Row(
             "loop",
-            "cycle end p50 / p99 [µs] after the deadline (RPDOs out); overruns (baseline: a "
-            "sleep loop busy for the daemon's median cycle)",
+            "cycle end p50 / p99 [µs] after the deadline; missed deadlines (baseline: the sleep "
+            "loop busy for the daemon's median cycle)",
             "—",
-            f"{fmt([be.get('p50'), be.get('p99')])}; {fmt(busy.get('overruns'))}",
-            f"{fmt([e.get('p50'), e.get('p99')])}; {fmt(d.get('overruns'))}",
+            f"{fmt([be.get('p50'), be.get('p99')])}; {fmt(busy.get('missed'))}",
+            f"{fmt([e.get('p50'), e.get('p99')])}; "
+            f"{fmt((d.get('overruns') or 0) + (d.get('skipped_slots') or 0))}",
         ),
         Row(
             "loop",
@@ -354,6 +356,14 @@ def _loop_rows(f: dict[str, Any]) -> list[Row]:
             fmt([ls.get("realtime_factor"), ls.get("loop_realtime_factor")]),
         ),
     ]
+
+
+def _bare_missed(f: dict[str, Any]) -> float | None:
+    """The bare loop's missed deadlines over the soak's length (it may run shorter)."""
+    missed, bare_s, soak_s = f.get("bare_missed"), f.get("bare_seconds"), f.get("seconds")
+    if missed is None or not bare_s or not soak_s:
+        return None
+    return round(missed * soak_s / bare_s, 1)
 
 
 def _soak_rows(f: dict[str, Any]) -> list[Row]:
@@ -369,10 +379,11 @@ def _soak_rows(f: dict[str, Any]) -> list[Row]:
         ),
         Row(
             "soak",
-            "overruns; wake latency p99 / max [µs] (baseline: bare sleep loop)",
+            "missed deadlines (overruns + skipped slots); wake latency p99 / max [µs] "
+            "(baseline: bare sleep loop, scaled to the soak's length)",
             "—",
-            f"{fmt(f.get('bare_overruns'))}; {fmt([b.get('p99'), b.get('max')])}",
-            f"{fmt(f.get('overruns'))}; {fmt([w.get('p99'), w.get('max')])}",
+            f"{fmt(_bare_missed(f))}; {fmt([b.get('p99'), b.get('max')])}",
+            f"{fmt(f.get('missed'))}; {fmt([w.get('p99'), w.get('max')])}",
         ),
         Row(
             "soak",

@@ -53,6 +53,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_OK
 
 
+def _positive_float(text: str) -> float:
+    """An argparse type: a finite number > 0 (else a usage error, exit 2)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}") from None
+    if not (value > 0 and value < float("inf")):
+        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}")
+    return value
+
+
 def _build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="safehrc", description="collision-handling safety layer (1 kHz)")
     sub = parser.add_subparsers(parser_class=_Parser, metavar="COMMAND")
@@ -102,6 +113,12 @@ def _build_parser() -> argparse.ArgumentParser:
         choices=["loop", "soak", "telemetry", "observer", "control", "cdi", "all", "table"],
     )
     p.add_argument("--minutes", type=float, default=None, help="soak: duration (default 10)")
+    p.add_argument(
+        "--bare-minutes",
+        type=_positive_float,
+        default=None,
+        help="soak: the bare sleep loop's duration (default: --minutes; shorter = rates compared)",
+    )
     p.add_argument(
         "--out", default="runs/bench", help="all/table: the JSON and logs (default runs/bench)"
     )
@@ -293,7 +310,8 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         from safehrc.bench import bench_soak
 
         minutes = 10.0 if args.minutes is None else args.minutes
-        figures = bench_soak(config, seconds=minutes * 60.0, log=log)
+        bare = None if args.bare_minutes is None else args.bare_minutes * 60.0
+        figures = bench_soak(config, seconds=minutes * 60.0, log=log, bare_seconds=bare)
     else:
         if args.name == "telemetry":
             from safehrc.bench_telemetry import bench_telemetry

@@ -73,7 +73,8 @@ class LoopConfig:
     read_poll: bool = param(
         False,
         doc="busy-poll the bus for the TPDOs up to read_deadline_us instead of blocking in the "
-        "socket (the cycle's CPU stays awake between SYNC and the last TPDO)",
+        "socket (the cycle's CPU stays awake between SYNC and the last TPDO; sync: periodic "
+        "still blocks for the SYNC echo)",
     )
     duration_s: float | None = param(None, units="s", gt=0, doc="stop after this (run only)")
 

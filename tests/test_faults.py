@@ -184,13 +184,24 @@ def test_tpdo_loss_is_held_within_budget_then_faults(cycles):
     fault = _only_fault(result, "tpdo_timeout")
     assert abs(fault["t_s"] - (tel["t"][k0] + hold * T)) < 1e-9  # the (budget + 1)-th missing
     _assert_safe_after(result, fault["t_s"])
+    # in FAULT the observer stays on the newest samples instead of carrying its model on
+    # alone (which drifts without bound) — what an operator reset would resume from
+    after = tel["t"] > fault["t_s"]
+    assert np.abs(tel["q"][after] - tel["q"][k0 + hold]).max() < 1e-3
+    assert np.abs(tel["dq_hat"][after][-1]).max() < 0.1 * np.abs(tel["dq_hat"][k0 - 1]).max()
 
 
 @pytest.mark.parametrize("kind", ["momentum", "finite_difference"])
 def test_every_observer_kind_predicts_through_a_tpdo_loss(kind):
-    """The baseline observers hold a 5-cycle TPDO loss as the ISMO does (the test above):
-    each ``predict``s the held joints within the encoder's resolution and holds τ̂_d."""
-    config = dataclasses.replace(CONFIG, observer=dataclasses.replace(CONFIG.observer, kind=kind))
+    """The baseline observers hold a 5-cycle TPDO loss of two joints as the ISMO does (the
+    test above): each ``predict``s the held joints within the encoder's resolution; the
+    momentum observer holds its residual and shows no spike on the encoders' return (the
+    filtered difference estimates no τ̂_d)."""
+    config = dataclasses.replace(  # the CDI model is the ISMO's: not for this τ̂_d
+        CONFIG,
+        observer=dataclasses.replace(CONFIG.observer, kind=kind),
+        cdi=dataclasses.replace(CONFIG.cdi, enabled=False),
+    )
     faults = [FaultSpec(kind="drop_tpdo", node=n, start_s=1.0, duration_s=5 * T) for n in (1, 2)]
     config = dataclasses.replace(
         config, supervisor=dataclasses.replace(config.supervisor, tpdo_hold_cycles=10)
@@ -204,4 +215,8 @@ def test_every_observer_kind_predicts_through_a_tpdo_loss(kind):
     rows = np.searchsorted(truth["t"], tel["t"][held] - 1e-9)
     error = np.abs(tel["q"][held] - truth["q"][rows])
     assert error.max() < 2 * np.pi / (2000 * 100)
-    assert np.all(tel["tau_ext_hat"][held] == tel["tau_ext_hat"][k0 - 1])
+    if kind == "momentum":
+        tau_hat = tel["tau_ext_hat"]
+        assert np.all(tau_hat[held] == tau_hat[k0 - 1])
+        before = np.abs(tau_hat[k0 - 100 : k0]).max()
+        assert np.abs(tau_hat[k0 + 5 : k0 + 65]).max() < before + 0.5

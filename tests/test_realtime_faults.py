@@ -6,7 +6,7 @@ simulated plant serving from a thread, at 50 Hz (a 20 ms period leaves the norma
   ``overrun_limit`` it is counted and the arm carries on; as long as the limit it is
   ``overrun_streak`` — zero torque and quick stop in that cycle, FAULT, the flight record;
 * delayed TPDOs (``delay_tpdo``: a drive that answers SYNCs late): never taken for the
-  current reading — the joint is extrapolated from the late sample by its age — and beyond
+  current reading — the joint takes the observer's prediction — and beyond
   the hold budget ``tpdo_timeout``."""
 
 from __future__ import annotations
@@ -119,7 +119,8 @@ def test_a_burst_as_long_as_the_limit_faults_with_zero_torque(monkeypatch):
 @pytest.mark.parametrize("loop", [{}, SPINNING], ids=["sleeping", "spinning"])
 def test_late_tpdos_are_never_the_current_reading(monkeypatch, loop):
     """Node 2 answers one SYNC late for 6 cycles (hold budget 10): its readings are counted
-    late and extrapolated by their age, so the cycle's q stays on the true q; then on time.
+    late and the joint takes the observer's prediction, so the cycle's q stays on the true q;
+    then on time.
     The same with the wake and the TPDO wait busy-polled (``loop.spin_us``, ``read_poll``)."""
     start = 1.0
     delay = FaultSpec(kind="delay_tpdo", node=2, start_s=start, duration_s=6 * T, cycles=1)
@@ -141,7 +142,7 @@ def test_late_tpdos_are_never_the_current_reading(monkeypatch, loop):
     assert stalled < 0.05 * np.count_nonzero(settled)  # else the run shows nothing
     j2 = daemon.link.stats.drives[1]
     assert j2.tpdo_lost == 0 and (j2.tpdo_late == 6 if stalled == 0 else j2.tpdo_late >= 6)
-    # the cycle's q for j2 against the plant's true q at the same SYNC: extrapolated, not stale
+    # the cycle's q for j2 against the plant's true q at the same SYNC: predicted, not stale
     rows = np.searchsorted(truth["t"], t[span] - 1e-9)
     err = np.abs(rec["q"][span, 1] - truth["q"][rows, 1])
     step = np.abs(np.diff(truth["q"][:, 1])).max()  # one period of motion at its largest

@@ -114,8 +114,28 @@ def test_sleep_loop_counts_a_cycle_longer_than_the_period_as_an_overrun():
     assert r["overruns"] == cycles
     assert r["cycle_end_us"]["p50"] >= 1.5 * period * 1e6
     assert cycles <= seconds / (1.5 * period) + 1  # never more cycles than fit
-    idle = sleep_loop(period, seconds)
-    assert idle["cycle_end_us"]["count"] == idle["wake_latency_us"]["count"]
+
+
+def test_sleep_loop_books_a_stalled_wake_up_as_skipped_slots(monkeypatch):
+    """A wake-up 3.5 periods late (a stalled machine, here one long sleep) loses 3 slots —
+    counted as missed deadlines as the daemon's clock counts them — and keeps the phase."""
+    import time
+
+    from safehrc import bench
+
+    period = 0.002
+    real_sleep = time.sleep
+    calls = {"n": 0}
+
+    def stalling_sleep(seconds: float) -> None:
+        calls["n"] += 1
+        real_sleep(seconds + (3.5 * period if calls["n"] == 5 else 0.0))
+
+    monkeypatch.setattr(bench.time, "sleep", stalling_sleep)
+    r = bench.sleep_loop(period, 0.05)
+    assert r["skipped_slots"] >= 3
+    assert r["missed"] == r["overruns"] + r["skipped_slots"]
+    assert r["wake_latency_us"]["max"] >= 3.5 * period * 1e6
 
 
 def test_a_spin_as_long_as_the_period_is_refused(tmp_path):

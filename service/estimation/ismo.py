@@ -217,10 +217,10 @@ class IntegralSlidingModeObserver:
     """Pure step ``update(q, tau_applied)`` → ``dq_hat`` = x̂2 [rad/s], ``tau_ext_hat`` =
     τ̂_d [N·m] (n,) at the time of q; ``sliding_norm`` = ‖s‖ [rad] (module docstring).
 
-    ``model`` is the daemon's M̂, Ĉ, Ĝ (its workspace is used only inside ``update``);
-    ``friction`` the optional F̂ (tanh-smoothed); ``period_s`` T [s]. The per-joint arithmetic
-    runs on Python floats (a few hundred ns per joint, where every numpy call on a 3-vector
-    costs ~0.4 µs); the model is called with the preallocated arrays.
+    ``model`` is the daemon's M̂, Ĉ, Ĝ (its workspace is used only inside ``update`` and
+    ``predict``); ``friction`` the optional F̂ (tanh-smoothed); ``period_s`` T [s]. The
+    per-joint arithmetic runs on Python floats (a few hundred ns per joint, where every numpy
+    call on a 3-vector costs ~0.4 µs); the model is called with the preallocated arrays.
     """
 
     def __init__(
@@ -374,7 +374,7 @@ class IntegralSlidingModeObserver:
         ``update`` compares its measurement with it. (Fed a position extrapolated at constant
         velocity instead, the injection reads the arm's acceleration as a disturbance: τ̂_d
         drifts, the feed-forward follows, and the return of the encoder is a τ̂_d spike —
-        measured, 11 N·m after 12 held cycles.)"""
+        measured: 11.7 N·m after 12 held cycles.)"""
         T = self.period_s
         tau = self._tau
         tau[:] = tau_applied

@@ -27,7 +27,8 @@ from safehrc.models.friction import FrictionModel
 
 
 class VelocitySource(Protocol):
-    """What the momentum observer needs from its velocity estimator (``update``, ``dq_hat``)."""
+    """What the momentum observer needs of its velocity estimator: ``update``, ``predict``,
+    ``dq_hat``."""
 
     dq_hat: np.ndarray
 

@@ -117,6 +117,7 @@ class Daemon:
         self._tau_sent = np.zeros((2, n))
         self._measuring = False
         self._q_used = np.zeros(n)
+        self._hold_cycles = config.supervisor.tpdo_hold_cycles
         self._fresh_bits = 1 << np.arange(n, dtype=np.int64)  # fresh TPDO mask, bit j = joint j
         self.mode = Mode.ENABLING
         self.events: list[dict[str, Any]] = []
@@ -223,14 +224,24 @@ class Daemon:
         period on, τ̂_d held — so that neither the observer nor the controller sees the arm
         stop dead, and the encoder's return is a small correction. Extrapolating at constant
         velocity instead (q + q̂̇₀ T · age) drifted as the arm accelerated, 0.15 mrad after 12
-        held cycles at 2 rad/s², and the observer, fed that drift, made it an 11 N·m τ̂_d
-        spike (a false collision) and a 10 N·m torque kick on the encoder's return; its
-        second-order form (the acceleration frozen too) drifted further as the torque moved on.
+        held cycles at 2 rad/s², and the observer, fed that drift, made it an 11.7 N·m τ̂_d
+        spike (a false collision) and a torque kick of 5 N·m per cycle on the encoder's
+        return; its second-order form (the acceleration frozen too) drifted further as the
+        torque moved on. While one joint is held every joint is predicted (the observers
+        couple the joints), so a fresh encoder waits too — for at most the hold budget.
         """
         estimator = self.estimator
         self._estimated_cycles += 1
         link = self.link
-        if link.fresh.all() or self._estimated_cycles <= 2:  # an estimator starts on measurements
+        if (
+            link.fresh.all()
+            or self._estimated_cycles <= 2  # an estimator starts on measurements
+            # Beyond the budget (this cycle faults) and in FAULT the arm is quick-stopped:
+            # the model carried on alone would drift without bound (τ = 0, d̂ held) and an
+            # operator reset would resume from there; the newest samples stay near the arm.
+            or self.mode is Mode.FAULT
+            or int(link.missing_streak.max()) > self._hold_cycles
+        ):
             estimator.update(q_held, tau_applied)
             return q_held
         predicted = estimator.predict(tau_applied)

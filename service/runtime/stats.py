@@ -65,7 +65,8 @@ class LoopStats:
     def __init__(self) -> None:
         self.stage = {name: Histogram() for name in STAGES}
         self.wake_latency = Histogram()
-        self.cycle_end = Histogram()  # slot start → RPDOs written (realtime); > T = overrun
+        self.cycle_end = Histogram()  # slot start → cycle done (RPDOs out, record, tap); > T
+        # is an overrun (realtime clock only)
         self.overruns = 0
         self.overrun_streak = 0
         self.max_overrun_streak = 0

@@ -63,7 +63,12 @@ def test_realtime_smoke_with_kernel_bcm_sync():
         bus=VCAN,
         joints=tuple(dataclasses.replace(j, channel=None) for j in CONFIG.joints),
         loop=dataclasses.replace(
-            CONFIG.loop, rate_hz=20.0, sync="periodic", read_deadline_us=40_000.0
+            CONFIG.loop,
+            rate_hz=20.0,
+            sync="periodic",
+            read_deadline_us=40_000.0,
+            spin_us=0.0,  # the plant is a thread here: a polling cycle would hold its GIL
+            read_poll=False,
         ),
         supervisor=dataclasses.replace(CONFIG.supervisor, tpdo_hold_cycles=10, overrun_limit=20),
         drives=dataclasses.replace(CONFIG.drives, enable_timeout_s=3.0),
