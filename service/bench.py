@@ -201,6 +201,13 @@ def two_process_run(
         raise BenchError(f"safehrc run exited {daemon.returncode}: {daemon.stderr.strip()[-800:]}")
     summary = json.loads((workdir / "summary.json").read_text())
     summary["exit_code"] = daemon.returncode
+    events = workdir / "events.jsonl"
+    lines = events.read_text().splitlines() if events.is_file() else []
+    summary["mode_changes"] = [  # when a run ends STOPPED or FAULT, when it went there
+        {k: e.get(k) for k in ("t_s", "from", "to")}
+        for e in map(json.loads, lines)
+        if e.get("kind") == "mode"
+    ]
     summary["realtime_report"] = [
         line for line in daemon.stderr.splitlines() if line.startswith("realtime ")
     ]
@@ -419,6 +426,7 @@ def bench_soak(
             "tpdo_hold_cycles": hold,
             "faults": summary.get("faults", []),
             "mode": summary["mode"],
+            "mode_changes": summary["mode_changes"],
             "policy": granted.detail if granted.ok else f"SCHED_OTHER ({granted.detail})",
         }
     )
