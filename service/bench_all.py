@@ -403,9 +403,15 @@ def _telemetry_rows(f: dict[str, Any]) -> list[Row]:
             f"{fmt(f.get('received_pct'))} %"),
         Row("telemetry", "the cycle's tap p50 / p99 [µs]", "—", "—",
             fmt([_get(f, "tap_us", "p50"), _get(f, "tap_us", "p99")], 2)),
-        Row("telemetry", "cycle compute p99, slow subscriber ÷ telemetry off (ABBA)", "—",
+        Row("telemetry", "cycle compute p99, slow subscriber ÷ telemetry off (ABBA blocks, "
+            "medians)", "—",
             f"off ÷ off (noise floor): {fmt(s.get('noise_floor_p99_ratio'))}",
             fmt(s.get("compute_p99_ratio"))),
+        Row("telemetry", "missed deadlines (overruns + skipped slots), slow subscriber "
+            "(baseline: telemetry off, as many cycles); runs that faulted", "—",
+            fmt(_get(f, "slow_vs_off", "missed", "off")),
+            f"{fmt(_get(f, 'slow_vs_off', 'missed', 'slow'))}; "
+            + (", ".join(s.get("faulted_runs", [])) or "none")),
     ]  # fmt: skip
 
 

@@ -7,14 +7,21 @@
    udp_multicast in a private network namespace, DESIGN.md Transports 2), the Zenoh traffic on
    that namespace's loopback only:
    * ``fast`` (``seconds``) — a subscriber process counting every state sample: received/sent;
-   * ``off_1``, ``slow_1``, ``slow_2``, ``off_2`` (``seconds``/2 each, order A B B A so that a
-     drift of background load weighs on both alike): telemetry off (``telemetry.enabled:
-     false``) against telemetry on with a deliberately slow subscriber (a 2-deep FIFO drained
-     every 50 ms, so that Zenoh's queues fill up and back-pressure reaches the daemon).
-   Reported per run: compute p50/p99/max and the record stage (where the tap runs), overruns,
-   skipped slots, the final mode and the telemetry counters (samples, published, ring drops).
-   The runs hold a missing TPDO for up to 200 cycles (``supervisor.tpdo_hold_cycles``) so that
-   late frames on a loaded machine do not fault them: the cost measured is the cycle's.
+   * ``BLOCKS`` blocks of ``off``, ``slow``, ``slow``, ``off`` (``seconds``/2 each, order
+     A B B A so that a drift of background load weighs on both alike): telemetry off
+     (``telemetry.enabled: false``) against telemetry on with a deliberately slow subscriber
+     (a 2-deep FIFO drained every 50 ms, so that Zenoh's queues fill up and back-pressure
+     reaches the daemon). Compared: the median over the runs of each side of the compute
+     p99, and the missed deadlines (overruns + skipped slots) summed; the noise floor is the
+     largest ratio between two telemetry-off runs' p99 (what identical runs differ by here).
+   Reported per run: compute p50/p99/max, every stage's p99 (the record stage is where the
+   tap runs), overruns, skipped slots, the final mode, faults, and the telemetry counters
+   (samples, published, ring drops). A run that faulted measured another cycle (FAULT's):
+   the goal is then not met, whatever the ratios.
+   The runs hold a missing TPDO for up to 200 cycles (``supervisor.tpdo_hold_cycles``) and
+   allow the bench loop's overrun streak, and the CDI's decisions are reported, not acted on
+   (``reaction: report``), so that neither a loaded machine nor a false stop changes the work
+   of a run: the cost measured is the cycle's.
 Figures are of this run on this machine; the runs are sequential on a shared machine, so
 compare them with that noise in mind.
 """
@@ -39,6 +46,7 @@ from typing import Any
 import numpy as np
 
 from safehrc.bench import (
+    BENCH_OVERRUN_LIMIT,
     BENCH_SCENARIO,
     MULTICAST_GROUP,
     BenchError,
@@ -53,6 +61,8 @@ from safehrc.runtime.stats import Histogram
 SUBSCRIBER_PORT = 7447  # inside the private namespace: nothing else listens there
 SLOW_MS = 50.0
 HOLD_CYCLES = 200
+BLOCKS = 2
+"""A B B A blocks of telemetry off / slow subscriber runs (``seconds``/2 each)."""
 """``supervisor.tpdo_hold_cycles`` of the benchmark runs (see ``_run_config``)."""
 
 
@@ -92,14 +102,24 @@ class _Estimator:
     tau_ext_hat: np.ndarray
 
 
+@dataclasses.dataclass
+class _Diagnoser:
+    decision: int
+    confidence: float
+
+
 class _StubDaemon:
-    """What the tap reads from a Daemon: t, estimator.tau_ext_hat, q_r, mode."""
+    """What the tap reads from a Daemon: t, estimator.tau_ext_hat, q_r, mode and the CDI's
+    decision (the shipped config runs the CDI: its change check is part of the tap's cost)."""
 
     def __init__(self, tau_ext_hat: np.ndarray, q_r: np.ndarray, mode: Any) -> None:
+        from safehrc.diagnosis import FREE
+
         self.t = 0.0
         self.estimator = _Estimator(tau_ext_hat)
         self.q_r = q_r
         self.mode = mode
+        self.cdi = _Diagnoser(FREE, 1.0)
 
 
 def _run_config(config: DaemonConfig, telemetry: bool) -> DaemonConfig:
@@ -110,12 +130,18 @@ def _run_config(config: DaemonConfig, telemetry: bool) -> DaemonConfig:
         tel.zenoh, mode="peer", listen=(), connect=(f"tcp/127.0.0.1:{SUBSCRIBER_PORT}",)
     )
     tel = dataclasses.replace(tel, enabled=telemetry, zenoh=zenoh)
-    # Late TPDOs on a loaded machine would fault the run within a second (zero torque, no
-    # controller): a generous hold budget keeps the cycle doing its full work throughout.
+    # Late TPDOs or an overrun burst on a loaded machine would fault the run (zero torque, no
+    # controller), a false CDI stop would hold the arm: generous budgets and CDI decisions
+    # that are recorded, not acted on, keep every run doing the same full work throughout.
     supervisor = dataclasses.replace(
-        config.supervisor, tpdo_hold_cycles=max(config.supervisor.tpdo_hold_cycles, HOLD_CYCLES)
+        config.supervisor,
+        tpdo_hold_cycles=max(config.supervisor.tpdo_hold_cycles, HOLD_CYCLES),
+        overrun_limit=max(config.supervisor.overrun_limit, BENCH_OVERRUN_LIMIT),
     )
-    return dataclasses.replace(config, bus=bus, joints=joints, telemetry=tel, supervisor=supervisor)
+    reaction = dataclasses.replace(config.reaction, collision="report", contact="report")
+    return dataclasses.replace(
+        config, bus=bus, joints=joints, telemetry=tel, supervisor=supervisor, reaction=reaction
+    )
 
 
 def netns_run(
@@ -178,11 +204,14 @@ def netns_run(
     result: dict[str, Any] = {
         "compute_us": loop["compute_us"],
         "record_us": loop["stages_us"]["record"],
+        "stages_p99_us": {k: v["p99"] for k, v in loop["stages_us"].items()},
         "wake_latency_us": loop["wake_latency_us"],
         "overruns": loop["overruns"],
         "skipped_slots": loop["skipped_slots"],
+        "missed": loop["overruns"] + loop["skipped_slots"],
         "cycles": loop["cycles"],
         "mode": summary["mode"],
+        "faults": summary.get("faults", []),
         "telemetry": summary.get("telemetry", {}),
     }
     if subscriber is not None:
@@ -214,15 +243,17 @@ def bench_telemetry(
     }
     log("bench telemetry: the cycle's tap alone")
     figures["tap_us"] = tap_cost(config.dof)
-    # fast: received/sent over a whole run; then off and slow in the order A B B A, half a run
+    # fast: received/sent over a whole run; then off and slow in blocks A B B A, half a run
     # each, so that a change of background load during the benchmark weighs on both alike.
-    plan: list[tuple[str, float, bool, str | None]] = [
-        ("fast", seconds, True, "fast"),
-        ("off_1", seconds / 2, False, None),
-        ("slow_1", seconds / 2, True, "slow"),
-        ("slow_2", seconds / 2, True, "slow"),
-        ("off_2", seconds / 2, False, None),
-    ]
+    plan: list[tuple[str, float, bool, str | None]] = [("fast", seconds, True, "fast")]
+    for b in range(BLOCKS):
+        k = 2 * b
+        plan += [
+            (f"off_{k + 1}", seconds / 2, False, None),
+            (f"slow_{k + 1}", seconds / 2, True, "slow"),
+            (f"slow_{k + 2}", seconds / 2, True, "slow"),
+            (f"off_{k + 2}", seconds / 2, False, None),
+        ]
     runs: dict[str, Any] = {}
     with tempfile.TemporaryDirectory(prefix="safehrc-bench-telemetry-") as tmp:
         for name, length, on, subscriber in plan:
@@ -230,43 +261,64 @@ def bench_telemetry(
                 config, length, Path(tmp) / name, log, telemetry=on, subscriber=subscriber
             )
     figures["runs"] = runs
-    off = [runs["off_1"], runs["off_2"]]
-    slow = [runs["slow_1"], runs["slow_2"]]
-    off_p99 = sum(r["compute_us"]["p99"] for r in off) / 2
-    slow_p99 = sum(r["compute_us"]["p99"] for r in slow) / 2
-    off_overruns = sum(r["overruns"] for r in off)
-    slow_overruns = sum(r["overruns"] for r in slow)
-    figures["slow_vs_off"] = {
-        "compute_p99_us": {"off": round(off_p99, 1), "slow": round(slow_p99, 1)},
-        "compute_p99_ratio": _ratio(slow_p99, off_p99),
-        "overruns": {"off": off_overruns, "slow": slow_overruns},
-        "record_p99_us": {
-            "off": sum(r["record_us"]["p99"] for r in off) / 2,
-            "slow": sum(r["record_us"]["p99"] for r in slow) / 2,
-        },
-        "noise_floor_p99_ratio": _ratio(
-            runs["off_2"]["compute_us"]["p99"], runs["off_1"]["compute_us"]["p99"]
-        ),
-    }
+    figures["slow_vs_off"] = compare_slow_off(runs)
     figures["received_pct"] = runs["fast"]["subscriber"]["received_pct"]
     figures["goals"] = evaluate_goals(figures)
     _print_table(figures)
     return figures
 
 
+def compare_slow_off(runs: dict[str, Any]) -> dict[str, Any]:
+    """The slow-subscriber runs against the telemetry-off runs (names ``slow_*``, ``off_*``)."""
+    off = [r for name, r in runs.items() if name.startswith("off_")]
+    slow = [r for name, r in runs.items() if name.startswith("slow_")]
+
+    def median(rs: list[dict[str, Any]], figure: str, key: str) -> float:
+        return float(np.median([r[figure][key] for r in rs]))
+
+    off_p99 = median(off, "compute_us", "p99")
+    slow_p99 = median(slow, "compute_us", "p99")
+    off_all = [r["compute_us"]["p99"] for r in off]
+    return {
+        "compute_p99_us": {"off": round(off_p99, 1), "slow": round(slow_p99, 1)},
+        "compute_p99_ratio": _ratio(slow_p99, off_p99),
+        "missed": {"off": sum(r["missed"] for r in off), "slow": sum(r["missed"] for r in slow)},
+        "overruns": {
+            "off": sum(r["overruns"] for r in off),
+            "slow": sum(r["overruns"] for r in slow),
+        },
+        "stages_p99_us": {
+            stage: {
+                "off": median(off, "stages_p99_us", stage),
+                "slow": median(slow, "stages_p99_us", stage),
+            }
+            for stage in off[0]["stages_p99_us"]
+        },
+        "record_p99_us": {  # kept beside the stages: earlier runs' JSON has only this one
+            "off": median(off, "record_us", "p99"),
+            "slow": median(slow, "record_us", "p99"),
+        },
+        "noise_floor_p99_ratio": _ratio(max(off_all), min(off_all)),
+        "faulted_runs": [name for name, r in runs.items() if r["faults"] or r["mode"] == "FAULT"],
+    }
+
+
 def evaluate_goals(f: dict[str, Any]) -> list[dict[str, Any]]:
     """Issue 7's goals, measured on this run."""
     s = f["slow_vs_off"]
     ratio = s["compute_p99_ratio"]
-    off, slow = s["overruns"]["off"], s["overruns"]["slow"]
+    off, slow = s["missed"]["off"], s["missed"]["slow"]
+    faulted = s["faulted_runs"]
     return [
         {"goal": "≥ 99.9 % of the state samples received on loopback", "met":
          f["received_pct"] >= 99.9, "value": f["received_pct"]},
         {"goal": "telemetry cost in the cycle ≤ 10 µs p99", "met": f["tap_us"]["p99"] <= 10.0,
          "value": f["tap_us"]["p99"]},
-        {"goal": "slow subscriber: compute p99 and overruns within 5 % of telemetry off",
-         "met": ratio is not None and ratio <= 1.05 and slow <= 1.05 * max(off, 1),
-         "value": {"p99_ratio": ratio, "overruns_slow": slow, "overruns_off": off}},
+        {"goal": "slow subscriber: compute p99 and missed deadlines within 5 % of telemetry off",
+         "met": ratio is not None and ratio <= 1.05 and slow <= 1.05 * max(off, 1)
+         and not faulted,
+         "value": {"p99_ratio": ratio, "missed_slow": slow, "missed_off": off,
+                   "noise_floor_p99_ratio": s["noise_floor_p99_ratio"], "faulted_runs": faulted}},
     ]  # fmt: skip
 
 
@@ -287,7 +339,8 @@ def _print_table(f: dict[str, Any]) -> None:
         c = r["compute_us"]
         sub = r.get("subscriber")
         received = f"{sub['received']}/{sub['sent']} ({sub['received_pct']} %)" if sub else "—"
-        received = f"{r['mode']}, {received}"
+        faults = "".join(f" ({f['fault']} at {f['t_s']:g} s)" for f in r.get("faults", []))
+        received = f"{r['mode']}{faults}, {received}"
         rows.append(
             (
                 name,
@@ -302,10 +355,14 @@ def _print_table(f: dict[str, Any]) -> None:
         print(f"{row[0]:<6}{row[1]:>24}{row[2]:>12}{row[3]:>10}{row[4]:>9}  {row[5]}")
     s = f["slow_vs_off"]
     print(
-        f"slow vs off (ABBA, means): compute p99 {s['compute_p99_us']} µs "
-        f"×{s['compute_p99_ratio']} (off_2 vs off_1 ×{s['noise_floor_p99_ratio']}); "
-        f"overruns {s['overruns']}"
+        f"slow vs off (A B B A × {BLOCKS}, medians): compute p99 {s['compute_p99_us']} µs "
+        f"×{s['compute_p99_ratio']} (telemetry-off runs differ by up to "
+        f"×{s['noise_floor_p99_ratio']}); missed deadlines {s['missed']}"
     )
+    stages = ", ".join(f"{k} {v['off']:.0f}→{v['slow']:.0f}" for k, v in s["stages_p99_us"].items())
+    print(f"stage p99 off→slow [µs]: {stages}")
+    if s["faulted_runs"]:
+        print(f"runs that faulted (they measured FAULT's cycle): {', '.join(s['faulted_runs'])}")
     print(f"fast subscriber received {f['received_pct']} % of the state samples")
 
 

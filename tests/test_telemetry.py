@@ -417,3 +417,51 @@ def test_the_tap_notes_each_change_of_the_cdi_decision_by_name():
     daemon.cdi = None
     tap.on_cycle(daemon, zero, zero, zero)
     assert tap.cdi_noted == 3
+
+
+def test_bench_tap_cost_runs_the_real_tap_on_a_daemon_stub():
+    """``bench telemetry``'s first figure: the stub must carry everything the tap reads (it
+    once lacked the CDI decision and the benchmark died before its first run)."""
+    from safehrc.bench_telemetry import tap_cost
+
+    cost = tap_cost(3, cycles=500)
+    assert cost["count"] == 500
+    assert 0.0 < cost["p50"] <= cost["p99"] <= cost["max"]
+
+
+def _bench_run(p99: float, missed: int, faults: tuple[str, ...] = ()) -> dict:
+    stages = {"read": p99 / 4, "record": p99 / 10}
+    return {
+        "compute_us": {"p99": p99},
+        "record_us": {"p99": stages["record"]},
+        "stages_p99_us": stages,
+        "missed": missed,
+        "overruns": missed,
+        "mode": "FAULT" if faults else "NOMINAL",
+        "faults": [{"fault": f, "t_s": 1.0} for f in faults],
+    }
+
+
+def test_bench_slow_vs_off_takes_medians_and_refuses_faulted_runs():
+    from safehrc.bench_telemetry import compare_slow_off, evaluate_goals
+
+    runs = {
+        "off_1": _bench_run(400.0, 10),
+        "slow_1": _bench_run(410.0, 10),
+        "slow_2": _bench_run(900.0, 10),  # one outlier does not move the median of three
+        "off_2": _bench_run(440.0, 10),
+        "off_3": _bench_run(420.0, 10),
+        "slow_3": _bench_run(415.0, 10),
+    }
+    s = compare_slow_off(runs)
+    assert s["compute_p99_us"] == {"off": 420.0, "slow": 415.0}
+    assert s["noise_floor_p99_ratio"] == 1.1  # 440 / 400: what identical runs differ by
+    assert s["missed"] == {"off": 30, "slow": 30}
+    assert s["stages_p99_us"]["read"] == {"off": 105.0, "slow": 103.75}
+    figures = {"slow_vs_off": s, "received_pct": 100.0, "tap_us": {"p99": 3.0}}
+    assert all(g["met"] for g in evaluate_goals(figures))
+    runs["off_2"] = _bench_run(440.0, 10, ("overrun_streak",))
+    s = compare_slow_off(runs)
+    assert s["faulted_runs"] == ["off_2"]
+    slow_goal = evaluate_goals({**figures, "slow_vs_off": s})[2]
+    assert not slow_goal["met"] and slow_goal["value"]["faulted_runs"] == ["off_2"]
