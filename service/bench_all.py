@@ -407,6 +407,10 @@ def _telemetry_rows(f: dict[str, Any]) -> list[Row]:
             "medians)", "—",
             f"off ÷ off (noise floor): {fmt(s.get('noise_floor_p99_ratio'))}",
             fmt(s.get("compute_p99_ratio"))),
+        Row("telemetry", "the record stage (tap + flight recorder) p99 in the realtime runs, "
+            "slow subscriber [µs] (baseline: telemetry off)", "—",
+            fmt(_get(f, "slow_vs_off", "stages_p99_us", "record", "off")),
+            fmt(_get(f, "slow_vs_off", "stages_p99_us", "record", "slow"))),
         Row("telemetry", "missed deadlines (overruns + skipped slots), slow subscriber "
             "(baseline: telemetry off, as many cycles); runs that faulted", "—",
             fmt(_get(f, "slow_vs_off", "missed", "off")),
