@@ -12,6 +12,10 @@ motion) and cut fixed-length windows (Sec. 4.2.3). This builder does the same in
    the dissertation's signals did); the ``interactions`` generator (``sim_plant.interactions``)
    drawing collisions and contacts at ``--rate`` per minute from a per-run seed. All of it is a
    function of ``--seed`` and the run index (numpy ``Generator``s), recorded in ``meta``.
+   Then ``--corner-runs`` ``fast`` runs at the corners of the plant-variation box
+   (``corner_plans``): uniform draws put few runs where model error in τ̂_d is largest — fast
+   motion, friction near its maximum on every joint, inertia error near ±3 % — and that is
+   where free motion comes closest to the detection gate.
 2. Each run goes through ``run_simulation`` (the daemon's whole pipeline, lockstep, the
    observer in the loop) with ``reaction`` set to report (the arm keeps its task) and the
    CDI runtime off: the windows hold the daemon's ``tau_ext_hat``, never the ground truth.
@@ -85,8 +89,12 @@ MAX_OMEGA_RAD_S = 14.0
 DEFAULT_OUT = "runs/cdi/dataset.npz"
 SMALL_OUT = "runs/cdi/dataset-small.npz"
 NOMINAL_MODE = 1  # report.MODE_NAMES.index("NOMINAL")
-TRAIN_STREAM, EVAL_STREAM = 0, 1
+TRAIN_STREAM, EVAL_STREAM, CORNER_STREAM = 0, 1, 2
 """Second word of every per-run seed: training and evaluation runs never share draws."""
+CORNER_RUNS = 6
+"""Extra training runs at the corners of the plant-variation box (``corner_plans``)."""
+CORNER_TARGET = (0.65, 0.75)
+"""Torque peak / limit of the corner runs' ``fast`` trajectories (the box's top: 0.75)."""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -102,6 +110,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rate", type=float, default=30.0, help="events per minute (30)")
     parser.add_argument("--collision-share", type=float, default=0.5, help="(0.5)")
     parser.add_argument("--free-stride-ms", type=int, default=20, help="free window grid (20)")
+    parser.add_argument(
+        "--corner-runs",
+        type=int,
+        default=None,
+        help=f"extra fast runs at the plant-variation box's corners ({CORNER_RUNS}; --small: 0)",
+    )
     parser.add_argument("--jobs", type=int, default=1, help="worker processes (default 1)")
     parser.add_argument(
         "--small",
@@ -139,7 +153,10 @@ def main(config: DaemonConfig, args: argparse.Namespace) -> int:
         minutes = args.minutes if args.minutes is not None else (4.0 if small else 85.0)
         runs = max(1, math.ceil(minutes * 60.0 / run_s - 1e-9))
     out = Path(args.out or (SMALL_OUT if small else DEFAULT_OUT))
+    corner_runs = getattr(args, "corner_runs", None)
+    corner_runs = (0 if small else CORNER_RUNS) if corner_runs is None else corner_runs
     checks = [
+        ("--corner-runs", corner_runs >= 0, "0 or more", corner_runs),
         ("--runs", runs >= 1, "at least 1", runs),
         ("--run-s", run_s >= 5.0, "at least 5 s", run_s),
         ("--rate", 0 < args.rate <= 60, "0 < rate <= 60 per minute", args.rate),
@@ -160,6 +177,7 @@ def main(config: DaemonConfig, args: argparse.Namespace) -> int:
         rate_per_min=args.rate,
         collision_share=args.collision_share,
         free_stride_ms=args.free_stride_ms,
+        corner_runs=corner_runs,
         jobs=args.jobs,
         log=log,
         created_by=created_by,
@@ -183,6 +201,7 @@ def build_dataset(
     rate_per_min: float = 30.0,
     collision_share: float = 0.5,
     free_stride_ms: int = 20,
+    corner_runs: int = 0,
     jobs: int = 1,
     log: Any = None,
     created_by: str = "",
@@ -192,6 +211,7 @@ def build_dataset(
     source = config.source or ""
     config_sha256 = _sha256(source)  # now: the file the runs use (it may change meanwhile)
     plans = plan_runs(config, seed, runs, run_s, rate_per_min, collision_share, TRAIN_STREAM)
+    plans += corner_plans(config, seed, corner_runs, run_s, rate_per_min, collision_share, runs)
     jobs = max(1, min(jobs, len(plans)))
     tasks = [(config, plan, seed, free_stride_ms) for plan in plans]
     parts: list[dict[str, Any]] = []
@@ -226,6 +246,7 @@ def build_dataset(
         "hard_free_peak_ms": HARD_FREE_PEAK_MS,
         "warmup_s": WARMUP_S,
         "free_stride_ms": free_stride_ms,
+        "corner_runs": corner_runs,
         "rate_per_min": rate_per_min,
         "collision_share": collision_share,
         "runs": [{**p["plan"], "windows": p["counts"]} for p in parts],
@@ -291,14 +312,7 @@ def plan_runs(
             "viscous_nms": [round(float(v), 4) for v in rng.uniform(0.0, 0.2, n)],
             "inertia_scale": round(float(rng.uniform(0.97, 1.03)), 4),
         }
-        generator = {
-            "kind": "interactions",
-            "rate_per_min": rate_per_min,
-            "collision_share": collision_share,
-            "seed": int(rng.integers(0, 2**31 - 1)),
-            "start_s": 1.5,
-            "min_gap_s": 0.4,
-        }
+        generator = _generator(rng, rate_per_min, collision_share)
         plans.append(
             RunPlan(
                 r,
@@ -313,15 +327,79 @@ def plan_runs(
     return plans
 
 
+def corner_plans(
+    config: DaemonConfig,
+    seed: int,
+    runs: int,
+    run_s: float,
+    rate_per_min: float,
+    collision_share: float,
+    first_index: int,
+) -> list[RunPlan]:
+    """``runs`` ``fast`` runs at the corners of ``plan_runs``' plant-variation box, indexed
+    from ``first_index`` on: Coulomb friction 0.25–0.3 N·m and viscous 0.15–0.2 N·m·s on
+    every joint (the box: 0–0.3, 0–0.2), inertia scale 0.97–0.975 or 1.025–1.03 in turn, the
+    trajectory's torque peak at ``CORNER_TARGET`` of the limit; interactions as in every run.
+    Draws from their own seed stream (``CORNER_STREAM``), so adding them changes no other run.
+    """
+    from safehrc.models import load_robot_model
+
+    model = load_robot_model(config.robot, config.base_dir)
+    limits = np.array([j.torque_limit_nm for j in config.joints], dtype=float)
+    n = config.dof
+    plans = []
+    for k in range(runs):
+        rng = np.random.default_rng([seed, CORNER_STREAM, k])
+        trajectory = draw_trajectory(rng, "fast", model, limits, target=CORNER_TARGET)
+        low, high = (0.97, 0.975) if k % 2 == 0 else (1.025, 1.03)
+        plant = {
+            "coulomb_nm": [round(float(v), 4) for v in rng.uniform(0.25, 0.3, n)],
+            "viscous_nms": [round(float(v), 4) for v in rng.uniform(0.15, 0.2, n)],
+            "inertia_scale": round(float(rng.uniform(low, high)), 4),
+        }
+        generator = _generator(rng, rate_per_min, collision_share)
+        index = first_index + k
+        plans.append(
+            RunPlan(
+                index,
+                int(seed * 100_000 + 90_000 + k),  # clear of the 0/50 000 streams' run seeds
+                "fast",
+                run_s,
+                trajectory,
+                plant,
+                generator,
+            )
+        )
+    return plans
+
+
+def _generator(
+    rng: np.random.Generator, rate_per_min: float, collision_share: float
+) -> dict[str, Any]:
+    return {
+        "kind": "interactions",
+        "rate_per_min": rate_per_min,
+        "collision_share": collision_share,
+        "seed": int(rng.integers(0, 2**31 - 1)),
+        "start_s": 1.5,
+        "min_gap_s": 0.4,
+    }
+
+
 def draw_trajectory(
-    rng: np.random.Generator, family: str, model: Any, torque_limit_nm: np.ndarray
+    rng: np.random.Generator,
+    family: str,
+    model: Any,
+    torque_limit_nm: np.ndarray,
+    *,
+    target: tuple[float, float] = (0.5, 0.75),
 ) -> dict[str, Any]:
     """One task segment q_d = offset + amplitude sin(ω t + phase) of ``family``.
 
     Offsets in ±0.8 rad, amplitudes of random sign per joint; |Σ q| stays ≤ 2.6 rad (inside
     planar3.yaml's ±3 rad constraint with its margin). ``fast``: ω raised (up to
     ``MAX_OMEGA_RAD_S``) until the peak of the inverse dynamics over a period is 50–75 % of the
-    torque limit.
+    torque limit (``target``).
     """
     n = len(torque_limit_nm)
     omega_range, amp_range = {
@@ -338,14 +416,14 @@ def draw_trajectory(
     if reach > 2.6:
         offset *= max(0.0, 2.6 - np.abs(amplitude).sum()) / max(abs(offset.sum()), 1e-9)
         offset = np.clip(offset, -0.8, 0.8)
-    target = None
+    goal = None
     if family == "fast":
-        target = float(rng.uniform(0.5, 0.75))
+        goal = float(rng.uniform(*target))
         for _ in range(8):  # M q̈ + C q̇ ∝ ω² (G adds a constant): fixed-point steps on ω
             peak = float(
                 np.max(_peak_ratio(model, offset, amplitude, omega, phase, torque_limit_nm))
             )
-            omega = min(MAX_OMEGA_RAD_S, omega * math.sqrt(target / max(peak, 1e-9)))
+            omega = min(MAX_OMEGA_RAD_S, omega * math.sqrt(goal / max(peak, 1e-9)))
     peak_ratio = _peak_ratio(model, offset, amplitude, omega, phase, torque_limit_nm)
     return {
         "family": family,
@@ -354,7 +432,7 @@ def draw_trajectory(
         "omega_rad_s": round(omega, 5),
         "phase_rad": round(phase, 5),
         "torque_peak_ratio": [round(float(v), 3) for v in peak_ratio],
-        "torque_target_ratio": target,
+        "torque_target_ratio": goal,
     }
 
 

@@ -135,6 +135,24 @@ def test_plans_cover_the_families_and_differ_from_evaluation() -> None:
     assert spec.seed not in train_seeds  # type: ignore[union-attr]
 
 
+def test_corner_runs_sit_at_the_box_corners_and_leave_the_other_runs_alone() -> None:
+    from safehrc.train_dataset import CORNER_TARGET, corner_plans
+
+    config = load_config(CONFIG)
+    plans = plan_runs(config, 0, 8, 60.0, 30.0, 0.5, 0)
+    corners = corner_plans(config, 0, 4, 60.0, 30.0, 0.5, first_index=8)
+    assert [p.index for p in corners] == [8, 9, 10, 11]
+    assert {p.family for p in corners} == {"fast"}
+    scales = [p.plant["inertia_scale"] for p in corners]
+    assert all(s <= 0.975 for s in scales[::2]) and all(s >= 1.025 for s in scales[1::2])
+    for p in corners:
+        assert min(p.plant["coulomb_nm"]) >= 0.25 and max(p.plant["coulomb_nm"]) <= 0.3
+        assert min(p.plant["viscous_nms"]) >= 0.15 and max(p.plant["viscous_nms"]) <= 0.2
+        assert CORNER_TARGET[0] <= p.trajectory["torque_target_ratio"] <= CORNER_TARGET[1]
+    seeds = {p.seed for p in plans} | {p.generator["seed"] for p in plans}
+    assert not seeds & ({p.seed for p in corners} | {p.generator["seed"] for p in corners})
+
+
 def test_tiny_build_is_deterministic_and_balanced(tmp_path: Path) -> None:
     config = load_config(CONFIG)
     kwargs = {"seed": 3, "runs": 1, "run_s": 12.0, "rate_per_min": 40.0}
@@ -152,6 +170,8 @@ def test_tiny_build_is_deterministic_and_balanced(tmp_path: Path) -> None:
             "12",
             "--rate",
             "40",
+            "--corner-runs",
+            "0",  # the CLI's default adds CORNER_RUNS; build_dataset's is none
             "--out",
             str(out),
             "--quiet",
