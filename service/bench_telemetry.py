@@ -309,11 +309,15 @@ def evaluate_goals(f: dict[str, Any]) -> list[dict[str, Any]]:
     ratio = s["compute_p99_ratio"]
     off, slow = s["missed"]["off"], s["missed"]["slow"]
     faulted = s["faulted_runs"]
+    record = s.get("stages_p99_us", {}).get("record")
+    in_situ = round(record["slow"] - record["off"], 1) if record else None
     return [
         {"goal": "≥ 99.9 % of the state samples received on loopback", "met":
          f["received_pct"] >= 99.9, "value": f["received_pct"]},
-        {"goal": "telemetry cost in the cycle ≤ 10 µs p99", "met": f["tap_us"]["p99"] <= 10.0,
-         "value": f["tap_us"]["p99"]},
+        {"goal": "telemetry cost in the cycle ≤ 10 µs p99 (the tap alone, and the record "
+         "stage's p99 with telemetry on over off in the realtime runs)",
+         "met": f["tap_us"]["p99"] <= 10.0 and in_situ is not None and in_situ <= 10.0,
+         "value": {"tap_alone_p99": f["tap_us"]["p99"], "record_p99_on_minus_off": in_situ}},
         {"goal": "slow subscriber: compute p99 and missed deadlines within 5 % of telemetry off",
          "met": ratio is not None and ratio <= 1.05 and slow <= 1.05 * max(off, 1)
          and not faulted,

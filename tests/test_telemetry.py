@@ -460,6 +460,12 @@ def test_bench_slow_vs_off_takes_medians_and_refuses_faulted_runs():
     assert s["stages_p99_us"]["read"] == {"off": 105.0, "slow": 103.75}
     figures = {"slow_vs_off": s, "received_pct": 100.0, "tap_us": {"p99": 3.0}}
     assert all(g["met"] for g in evaluate_goals(figures))
+    # the cost in the cycle is judged in situ too: a record stage 12 µs slower at p99 fails it
+    runs_slow = {k: dict(v, stages_p99_us={**v["stages_p99_us"], "record": 53.0})
+                 for k, v in runs.items() if k.startswith("slow_")}  # fmt: skip
+    s_slow = compare_slow_off({**runs, **runs_slow})
+    cost = evaluate_goals({**figures, "slow_vs_off": s_slow})[1]
+    assert not cost["met"] and cost["value"]["record_p99_on_minus_off"] == 11.0
     runs["off_2"] = _bench_run(440.0, 10, ("overrun_streak",))
     s = compare_slow_off(runs)
     assert s["faulted_runs"] == ["off_2"]
