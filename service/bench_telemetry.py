@@ -61,9 +61,9 @@ from safehrc.runtime.stats import Histogram
 SUBSCRIBER_PORT = 7447  # inside the private namespace: nothing else listens there
 SLOW_MS = 50.0
 HOLD_CYCLES = 200
+"""``supervisor.tpdo_hold_cycles`` of the benchmark runs (see ``_run_config``)."""
 BLOCKS = 2
 """A B B A blocks of telemetry off / slow subscriber runs (``seconds``/2 each)."""
-"""``supervisor.tpdo_hold_cycles`` of the benchmark runs (see ``_run_config``)."""
 
 
 def tap_cost(dof: int, cycles: int = 200_000) -> dict[str, float]:
