@@ -91,8 +91,11 @@ SMALL_OUT = "runs/cdi/dataset-small.npz"
 NOMINAL_MODE = 1  # report.MODE_NAMES.index("NOMINAL")
 TRAIN_STREAM, EVAL_STREAM, CORNER_STREAM = 0, 1, 2
 """Second word of every per-run seed: training and evaluation runs never share draws."""
-CORNER_RUNS = 6
-"""Extra training runs at the corners of the plant-variation box (``corner_plans``)."""
+CORNER_RUNS = 0
+"""Extra training runs at the corners of the plant-variation box (``corner_plans``) by
+default: none — the shipped model's data set has none. 6 were measured (docs/cdi-data.md):
+with the gate from every run, no false alarm but more missed events; with the gate from the
+uniform runs (``train fit --gate-on uniform``), the shipped model's figures within noise."""
 CORNER_TARGET = (0.65, 0.75)
 """Torque peak / limit of the corner runs' ``fast`` trajectories (the box's top: 0.75)."""
 
@@ -114,7 +117,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--corner-runs",
         type=int,
         default=None,
-        help=f"extra fast runs at the plant-variation box's corners ({CORNER_RUNS}; --small: 0)",
+        help=f"extra fast runs at the plant-variation box's corners (default {CORNER_RUNS})",
     )
     parser.add_argument("--jobs", type=int, default=1, help="worker processes (default 1)")
     parser.add_argument(
@@ -154,7 +157,7 @@ def main(config: DaemonConfig, args: argparse.Namespace) -> int:
         runs = max(1, math.ceil(minutes * 60.0 / run_s - 1e-9))
     out = Path(args.out or (SMALL_OUT if small else DEFAULT_OUT))
     corner_runs = getattr(args, "corner_runs", None)
-    corner_runs = (0 if small else CORNER_RUNS) if corner_runs is None else corner_runs
+    corner_runs = CORNER_RUNS if corner_runs is None else corner_runs
     checks = [
         ("--corner-runs", corner_runs >= 0, "0 or more", corner_runs),
         ("--runs", runs >= 1, "at least 1", runs),

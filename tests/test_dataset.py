@@ -171,7 +171,7 @@ def test_tiny_build_is_deterministic_and_balanced(tmp_path: Path) -> None:
             "--rate",
             "40",
             "--corner-runs",
-            "0",  # the CLI's default adds CORNER_RUNS; build_dataset's is none
+            "0",  # as build_dataset's default
             "--out",
             str(out),
             "--quiet",

@@ -68,7 +68,8 @@ def test_same_data_and_seed_give_the_same_model_file(dataset: Path, tmp_path: Pa
     assert lik[-1, CONTACT, CONTACT] > lik[0, CONTACT, CONTACT]
     assert min(lik[0, COLLISION, COLLISION], lik[-1, COLLISION, COLLISION]) > 0.5
     assert meta["trained_by"].startswith("safehrc train fit --dataset")
-    assert meta["trained_by"].endswith("--early-windows visible") and meta["early_windows"]
+    assert meta["trained_by"].endswith("--early-windows visible --gate-on all")
+    assert meta["early_windows"]
     # the final fit adds the visible early event windows to the training windows
     fit, base = r["final_fit_windows"], r["training_windows"]
     assert fit["free"] == base["free"] and fit["collision"] > base["collision"]
@@ -160,3 +161,33 @@ def test_grids() -> None:
     assert len(model_grid("reduced")) < 10
     with pytest.raises(ValueError):
         model_grid("huge")
+
+
+def test_gate_on_uniform_runs_leaves_the_corner_runs_out() -> None:
+    """The corner runs' free windows (the last ``corner_runs`` runs of the data set) lift the
+    gate to their level with ``uniform_only`` off, and are left out with it on."""
+    from safehrc.diagnosis.training import Dataset
+
+    rng = np.random.default_rng(0)
+    runs, per_run = 5, 400
+    level = np.array([1.0, 1.0, 1.0, 1.0, 4.0])  # run 4 is the data set's one corner run
+    windows = rng.uniform(-1.0, 1.0, (runs * per_run, 300, 3)).astype(np.float32)
+    run = np.repeat(np.arange(runs), per_run)
+    windows *= level[run][:, None, None].astype(np.float32)
+    n = windows.shape[0]
+    ds = Dataset(
+        path="synthetic",
+        sha256="",
+        windows=windows,
+        label=np.full(n, FREE, dtype=np.int8),
+        bias_ms=np.full(n, 300, dtype=np.int16),
+        group=(run * 100_000 + 50_000).astype(np.int32),
+        split=np.zeros(n, dtype=np.int8),
+        meta={"runs": [{}] * runs, "corner_runs": 1},
+    )
+    everything = detection_gate(ds, 1e-3)
+    uniform = detection_gate(ds, 1e-3, uniform_only=True)
+    assert min(everything["level_nm"]) > 3.5  # the corner run's peaks set the quantile
+    assert max(uniform["level_nm"]) <= 1.0
+    assert "1 corner runs left out" in uniform["measured_on"]
+    assert str(4 * per_run) in uniform["measured_on"]

@@ -443,6 +443,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="final fit: add event windows at b < l above the detection gate (visible, "
         "default) or train on b = l only as the dissertation (none)",
     )
+    parser.add_argument(
+        "--gate-on",
+        choices=("all", "uniform"),
+        default="all",
+        help="detection gate from the free windows of every run (all, default) or of the "
+        "uniform runs only, leaving out the data set's corner runs (uniform)",
+    )
 
 
 def _trained_by(args: argparse.Namespace) -> str:
@@ -451,7 +458,7 @@ def _trained_by(args: argparse.Namespace) -> str:
     parts += [f"--folds {args.folds}", f"--seed {args.seed}", f"--feature-set {args.feature_set}"]
     parts += [f"--tie-tolerance {args.tie_tolerance:g}", f"--relief-samples {args.relief_samples}"]
     parts += [f"--relief-neighbors {args.relief_neighbors}", f"--rho-max {args.rho_max:g}"]
-    parts += [f"--early-windows {args.early_windows}"]
+    parts += [f"--early-windows {args.early_windows}", f"--gate-on {args.gate_on}"]
     return " ".join(parts)
 
 
@@ -551,7 +558,7 @@ def _fit(args: argparse.Namespace, log: Any) -> dict[str, Any]:
     log(f"chosen: {describe(spec)} on {fs} (CV {cv_score * 100:.2f} %)")
 
     cols = columns[fs]
-    gate = detection_gate(ds, period_s)
+    gate = detection_gate(ds, period_s, uniform_only=args.gate_on == "uniform")
     fit_mask = ds.training_window.copy()
     if args.early_windows == "visible":
         fit_mask |= early_windows(ds, gate, period_s)
@@ -658,22 +665,31 @@ GATE_WINDOW_MS = 20
 GATE_QUANTILE = 0.999
 
 
-def detection_gate(ds: Dataset, period_s: float) -> dict[str, Any]:
+def detection_gate(ds: Dataset, period_s: float, *, uniform_only: bool = False) -> dict[str, Any]:
     """The detection gate of the runtime (``runtime.CdiRuntime``): per joint, the
     ``GATE_QUANTILE`` quantile over the training split's free windows of max |τ̂_d| over their
     last ``GATE_WINDOW_MS`` — the level that free motion (model error, friction, fast moves)
     reaches on τ̂_d. A cycle is classified only when some joint's recent peak exceeds it; below
     it the prediction is free, as a threshold detector would say (measured on held-out
-    replays: false alarms 254 → 0 at equal event accuracy, README "CDI")."""
+    replays: false alarms 254 → 0 at equal event accuracy, README "CDI").
+
+    ``uniform_only``: leave out the data set's corner runs (``train_dataset.corner_plans``, the
+    last ``meta["corner_runs"]`` runs): they hold the box's worst model error, which would
+    lift the quantile to their level; their windows still train the classifier."""
     width = max(1, round(GATE_WINDOW_MS * 1e-3 / period_s))
     free = (ds.label == FREE) & (ds.split == 0) & ~ds.hard_free  # a quantile of free motion
+    corners = int(ds.meta.get("corner_runs", 0)) if uniform_only else 0
+    if corners:
+        first_corner = len(ds.meta["runs"]) - corners
+        free &= ds.group // 100_000 < first_corner  # group id = run · 100 000 + …
     peaks = np.abs(ds.windows[free][:, -width:, :]).max(axis=1)
     level = np.quantile(peaks.astype(np.float64), GATE_QUANTILE, axis=0)
     return {
         "window_ms": GATE_WINDOW_MS,
         "level_nm": [round(float(v), 6) for v in level],
         "quantile": GATE_QUANTILE,
-        "measured_on": f"{int(free.sum())} free training windows",
+        "measured_on": f"{int(free.sum())} free training windows"
+        + (f" (the {corners} corner runs left out)" if corners else ""),
     }
 
 
