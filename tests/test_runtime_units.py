@@ -113,7 +113,10 @@ def test_sleep_loop_counts_a_cycle_longer_than_the_period_as_an_overrun():
     cycles = r["cycle_end_us"]["count"]
     assert r["overruns"] == cycles
     assert r["cycle_end_us"]["p50"] >= 1.5 * period * 1e6
-    assert cycles <= seconds / (1.5 * period) + 1  # never more cycles than fit
+    # never more cycles than fit: back to back 1.5 T apart; the loop runs while its deadline
+    # is before the end, and the deadline trails the clock by < 1.5 T there (it keeps phase:
+    # a slot is skipped only once a wake-up is a whole period late) — so ≤ seconds/1.5T + 2
+    assert cycles <= seconds / (1.5 * period) + 2
 
 
 def test_sleep_loop_books_a_stalled_wake_up_as_skipped_slots(monkeypatch):
