@@ -68,7 +68,7 @@ def test_same_data_and_seed_give_the_same_model_file(dataset: Path, tmp_path: Pa
     assert lik[-1, CONTACT, CONTACT] > lik[0, CONTACT, CONTACT]
     assert min(lik[0, COLLISION, COLLISION], lik[-1, COLLISION, COLLISION]) > 0.5
     assert meta["trained_by"].startswith("safehrc train fit --dataset")
-    assert meta["trained_by"].endswith("--early-windows visible --gate-on all")
+    assert meta["trained_by"].endswith("--early-windows visible")
     assert meta["early_windows"]
     # the final fit adds the visible early event windows to the training windows
     fit, base = r["final_fit_windows"], r["training_windows"]

@@ -458,7 +458,9 @@ def _trained_by(args: argparse.Namespace) -> str:
     parts += [f"--folds {args.folds}", f"--seed {args.seed}", f"--feature-set {args.feature_set}"]
     parts += [f"--tie-tolerance {args.tie_tolerance:g}", f"--relief-samples {args.relief_samples}"]
     parts += [f"--relief-neighbors {args.relief_neighbors}", f"--rho-max {args.rho_max:g}"]
-    parts += [f"--early-windows {args.early_windows}", f"--gate-on {args.gate_on}"]
+    parts += [f"--early-windows {args.early_windows}"]
+    if args.gate_on != "all":  # named only when set: models fitted before the option match
+        parts += [f"--gate-on {args.gate_on}"]
     return " ".join(parts)
 
 
