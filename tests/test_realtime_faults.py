@@ -130,9 +130,11 @@ def test_late_tpdos_are_never_the_current_reading(monkeypatch, loop):
     t, fresh = rec["t"], rec["fresh_mask"]
     # A loaded machine can stall the plant's thread itself (the CI run's full suite once did,
     # for 3 cycles): then j1 or j3 is late too. Those cycles say nothing about node 2's delay.
+    # j2's first late cycle is found from the delay's start on, whatever j1 and j3 did in it
+    # (a stall there once made the search skip it and the span end one cycle too late).
     others = (fresh & 0b101) == 0b101
     settled = t > 0.1
-    k0 = int(np.flatnonzero((fresh & 0b010 == 0) & others & settled)[0])  # j2's first late cycle
+    k0 = int(np.flatnonzero((fresh & 0b010 == 0) & (t >= start - T - 1e-9))[0])
     assert abs(t[k0] - start) <= T + 1e-9
     span = np.zeros(len(t), dtype=bool)
     span[k0 : k0 + 6] = True
