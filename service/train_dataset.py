@@ -116,7 +116,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--corner-runs",
         type=int,
-        default=None,
+        default=CORNER_RUNS,
         help=f"extra fast runs at the plant-variation box's corners (default {CORNER_RUNS})",
     )
     parser.add_argument("--jobs", type=int, default=1, help="worker processes (default 1)")
@@ -156,8 +156,7 @@ def main(config: DaemonConfig, args: argparse.Namespace) -> int:
         minutes = args.minutes if args.minutes is not None else (4.0 if small else 85.0)
         runs = max(1, math.ceil(minutes * 60.0 / run_s - 1e-9))
     out = Path(args.out or (SMALL_OUT if small else DEFAULT_OUT))
-    corner_runs = getattr(args, "corner_runs", None)
-    corner_runs = CORNER_RUNS if corner_runs is None else corner_runs
+    corner_runs = args.corner_runs
     checks = [
         ("--corner-runs", corner_runs >= 0, "0 or more", corner_runs),
         ("--runs", runs >= 1, "at least 1", runs),

@@ -201,3 +201,11 @@ def test_tiny_build_is_deterministic_and_balanced(tmp_path: Path) -> None:
         assert np.max(np.abs(a["windows"][i])) > 0.3 * max(event["peak_abs_nm"])
     with pytest.raises(Exception, match="--runs"):
         main(config, parser.parse_args(["--runs", "0", "--out", str(out)]))
+
+
+def test_a_negative_corner_run_count_is_bad_input(capsys) -> None:
+    from safehrc.cli import main as cli_main
+
+    assert cli_main(["train", "dataset", "--runs", "1", "--corner-runs", "-1"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--corner-runs" in err[0] and "0 or more" in err[0]
