@@ -184,6 +184,7 @@ def test_gate_on_uniform_runs_leaves_the_corner_runs_out() -> None:
         group=(run * 100_000 + 50_000).astype(np.int32),
         split=np.zeros(n, dtype=np.int8),
         meta={"runs": [{}] * runs, "corner_runs": 1},
+        run=run.astype(np.int32),
     )
     everything = detection_gate(ds, 1e-3)
     uniform = detection_gate(ds, 1e-3, uniform_only=True)

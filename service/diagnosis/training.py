@@ -161,6 +161,8 @@ class Dataset:
     meta: dict[str, Any]
     hard: NDArray[np.int8] | None = None
     """1 for the hard free windows (``train_dataset.hard_free``); None in older data sets."""
+    run: NDArray[np.int32] | None = None
+    """Each window's run index (``meta["runs"][i]``); None in older data sets."""
 
     @property
     def hard_free(self) -> NDArray[np.bool_]:
@@ -206,7 +208,7 @@ def load_dataset(path: str | Path) -> Dataset:
     if w.ndim != 3 or w.shape[0] == 0:
         raise ConfigError(name, "windows", "an (N, L, n_joints) array", w.shape)
     n = w.shape[0]
-    for key in ("label", "bias_ms", "group", "split", "hard"):
+    for key in ("label", "bias_ms", "group", "split", "hard", "run"):
         if key in arrays and arrays[key].shape != (n,):
             raise ConfigError(name, key, f"one entry per window ({n})", arrays[key].shape)
     try:
@@ -229,6 +231,7 @@ def load_dataset(path: str | Path) -> Dataset:
         split=arrays["split"].astype(np.int8),
         meta=meta,
         hard=arrays["hard"].astype(np.int8) if "hard" in arrays else None,
+        run=arrays["run"].astype(np.int32) if "run" in arrays else None,
     )
     for split, what in ((0, "train"), (1, "test")):
         present = set(np.unique(ds.label[ds.training_window & (ds.split == split)]).tolist())
@@ -682,8 +685,9 @@ def detection_gate(ds: Dataset, period_s: float, *, uniform_only: bool = False) 
     free = (ds.label == FREE) & (ds.split == 0) & ~ds.hard_free  # a quantile of free motion
     corners = int(ds.meta.get("corner_runs", 0)) if uniform_only else 0
     if corners:
-        first_corner = len(ds.meta["runs"]) - corners
-        free &= ds.group // 100_000 < first_corner  # group id = run · 100 000 + …
+        if ds.run is None:
+            raise ConfigError(ds.path, "run", "each window's run index (corner runs)", "missing")
+        free &= ds.run < len(ds.meta["runs"]) - corners
     peaks = np.abs(ds.windows[free][:, -width:, :]).max(axis=1)
     level = np.quantile(peaks.astype(np.float64), GATE_QUANTILE, axis=0)
     return {
