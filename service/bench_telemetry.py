@@ -294,10 +294,6 @@ def compare_slow_off(runs: dict[str, Any]) -> dict[str, Any]:
             }
             for stage in off[0]["stages_p99_us"]
         },
-        "record_p99_us": {  # kept beside the stages: earlier runs' JSON has only this one
-            "off": median(off, "record_us", "p99"),
-            "slow": median(slow, "record_us", "p99"),
-        },
         "noise_floor_p99_ratio": _ratio(max(off_all), min(off_all)),
         "faulted_runs": [name for name, r in runs.items() if r["faults"] or r["mode"] == "FAULT"],
     }
