@@ -27,7 +27,7 @@ from typing import Any
 
 import yaml
 
-from safehrc.config import PROJECT_ROOT, DaemonConfig
+from safehrc.config import PROJECT_ROOT, DaemonConfig, SupervisorConfig
 from safehrc.errors import SafehrcError
 from safehrc.runtime.clock import sleep_until
 from safehrc.runtime.stats import Histogram
@@ -43,6 +43,22 @@ LOCKSTEP_SCENARIO = PROJECT_ROOT / "config/scenarios/thesis-observer-sin.yaml"
 
 class BenchError(SafehrcError):
     """A benchmark could not run (e.g. no permission for a network namespace)."""
+
+
+def bench_supervisor(
+    config: DaemonConfig, hold_cycles: int = BENCH_HOLD_CYCLES
+) -> SupervisorConfig:
+    """The config's supervisor with the benchmarks' wide budgets: a TPDO hold of
+    ``hold_cycles`` and an overrun streak of ``BENCH_OVERRUN_LIMIT`` (never narrower than the
+    config's). A shared build machine stalls the plant process for a few ms now and then;
+    with the production budgets that is a FAULT, and the rest of a run would measure a faulted
+    loop — the benchmarks measure the NOMINAL loop (and still list any fault)."""
+    sup = config.supervisor
+    return dataclasses.replace(
+        sup,
+        tpdo_hold_cycles=max(sup.tpdo_hold_cycles, hold_cycles),
+        overrun_limit=max(sup.overrun_limit, BENCH_OVERRUN_LIMIT),
+    )
 
 
 def sleep_loop(
@@ -262,15 +278,9 @@ def bench_loop(
     bare = _under_policy(config, lambda: sleep_loop(config.period_s, seconds))
     figures["baseline_wake_latency_us"] = {**bare["wake_latency_us"], "policy": bare["policy"]}
     figures["baseline_missed"] = bare["missed"]
-    # A shared build machine stalls the plant process for a few ms now and then; with the
-    # production hold budget (3 cycles) that is a FAULT, and the rest of the run would measure
-    # a faulted loop. The benchmark measures the NOMINAL loop, so it widens the budget (and
-    # still lists any fault).
-    hold = max(config.supervisor.tpdo_hold_cycles, BENCH_HOLD_CYCLES)
-    streak = max(config.supervisor.overrun_limit, BENCH_OVERRUN_LIMIT)
-    supervisor = dataclasses.replace(config.supervisor, tpdo_hold_cycles=hold, overrun_limit=streak)
-    figures["tpdo_hold_cycles"] = hold
-    figures["overrun_limit"] = streak
+    supervisor = bench_supervisor(config)
+    figures["tpdo_hold_cycles"] = supervisor.tpdo_hold_cycles
+    figures["overrun_limit"] = supervisor.overrun_limit
     with tempfile.TemporaryDirectory(prefix="safehrc-bench-") as tmp:
         bench_config = dataclasses.replace(config, supervisor=supervisor)
         summary = two_process_run(bench_config, seconds, Path(tmp), log)
@@ -386,14 +396,7 @@ def bench_soak(
     if bare_s <= 0:  # before the soak, not after it
         raise BenchError(f"the bare loop needs a positive duration, got {bare_s:g} s")
     figures: dict[str, Any] = {"machine": machine_info(), "seconds": seconds}
-    hold = max(config.supervisor.tpdo_hold_cycles, BENCH_HOLD_CYCLES)  # as bench loop
-    streak = max(config.supervisor.overrun_limit, BENCH_OVERRUN_LIMIT)
-    bench_config = dataclasses.replace(
-        config,
-        supervisor=dataclasses.replace(
-            config.supervisor, tpdo_hold_cycles=hold, overrun_limit=streak
-        ),
-    )
+    bench_config = dataclasses.replace(config, supervisor=bench_supervisor(config))
     with tempfile.TemporaryDirectory(prefix="safehrc-soak-") as tmp:
         summary = two_process_run(bench_config, seconds, Path(tmp), log)
     log(f"bench soak: bare sleep loop {bare_s:g} s")
@@ -423,7 +426,7 @@ def bench_soak(
             "bare_wake_latency_us": bare["wake_latency_us"],
             "compute_us": loop["compute_us"],
             "cycle_end_us": loop["cycle_end_us"],
-            "tpdo_hold_cycles": hold,
+            "tpdo_hold_cycles": bench_config.supervisor.tpdo_hold_cycles,
             "faults": summary.get("faults", []),
             "mode": summary["mode"],
             "mode_changes": summary["mode_changes"],

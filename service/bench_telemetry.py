@@ -46,11 +46,11 @@ from typing import Any
 import numpy as np
 
 from safehrc.bench import (
-    BENCH_OVERRUN_LIMIT,
     BENCH_SCENARIO,
     MULTICAST_GROUP,
     BenchError,
     _wait_for_line,
+    bench_supervisor,
     config_to_yaml,
     machine_info,
     private_netns,
@@ -133,11 +133,7 @@ def _run_config(config: DaemonConfig, telemetry: bool) -> DaemonConfig:
     # Late TPDOs or an overrun burst on a loaded machine would fault the run (zero torque, no
     # controller), a false CDI stop would hold the arm: generous budgets and CDI decisions
     # that are recorded, not acted on, keep every run doing the same full work throughout.
-    supervisor = dataclasses.replace(
-        config.supervisor,
-        tpdo_hold_cycles=max(config.supervisor.tpdo_hold_cycles, HOLD_CYCLES),
-        overrun_limit=max(config.supervisor.overrun_limit, BENCH_OVERRUN_LIMIT),
-    )
+    supervisor = bench_supervisor(config, hold_cycles=HOLD_CYCLES)
     reaction = dataclasses.replace(config.reaction, collision="report", contact="report")
     return dataclasses.replace(
         config, bus=bus, joints=joints, telemetry=tel, supervisor=supervisor, reaction=reaction
