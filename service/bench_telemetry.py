@@ -1,8 +1,8 @@
 """``safehrc bench telemetry``: what Zenoh telemetry costs the cycle and what arrives, one run.
 
-1. The tap alone: ``TelemetryTap.on_cycle`` (ring copy, the thread's wake-up write every 10th
-   cycle, empty inbox check) timed in a tight loop with the planar arm's arrays — the cycle's
-   telemetry cost [µs].
+1. The tap alone: ``TelemetryTap.on_cycle`` + ``hand_off`` (ring copy, empty inbox check,
+   the thread's wake-up write every 10th cycle) timed in a tight loop with the planar arm's
+   arrays — the cycle's telemetry cost [µs].
 2. Realtime runs as ``bench loop`` does them (``safehrc plant`` + ``safehrc run`` over
    udp_multicast in a private network namespace, DESIGN.md Transports 2), the Zenoh traffic on
    that namespace's loopback only:
@@ -67,7 +67,8 @@ BLOCKS = 2
 
 
 def tap_cost(dof: int, cycles: int = 200_000) -> dict[str, float]:
-    """``TelemetryTap.on_cycle`` [µs] over ``cycles`` calls (ring copy, empty inbox)."""
+    """``TelemetryTap.on_cycle`` + ``hand_off`` [µs] over ``cycles`` calls (ring copy, the
+    wake-up write every 10th, empty inbox): all the tap does in the cycle's thread."""
     from collections import deque
 
     from safehrc.runtime.daemon import Mode
@@ -88,6 +89,7 @@ def tap_cost(dof: int, cycles: int = 200_000) -> dict[str, float]:
         stub.t = k * 1e-3
         t0 = clock()
         tap.on_cycle(stub, q, dq, tau)
+        tap.hand_off()  # the wake-up write, every 10th cycle (before the cycle's sleep)
         hist.add((clock() - t0) / 1e3)
         if ring.available() > 2048:  # a consumer keeps up, as the publisher does
             ring.take(2048)

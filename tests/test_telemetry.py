@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import os
 import struct
 import sys
 import threading
@@ -471,3 +472,42 @@ def test_bench_slow_vs_off_takes_medians_and_refuses_faulted_runs():
     assert s["faulted_runs"] == ["off_2"]
     slow_goal = evaluate_goals({**figures, "slow_vs_off": s})[2]
     assert not slow_goal["met"] and slow_goal["value"]["faulted_runs"] == ["off_2"]
+
+
+def test_tap_wakes_the_thread_in_hand_off_once_per_batch_never_in_the_record_stage():
+    """The wake-up write gives up the GIL: it must not happen inside the cycle (on_cycle, the
+    record stage) but in ``hand_off``, which the cycle calls as it goes to sleep — once per
+    ``wake_every`` samples."""
+    from collections import deque
+    from types import SimpleNamespace
+
+    from safehrc.telemetry.publisher import TelemetryTap
+
+    tap = TelemetryTap(SampleRing(64, 3), deque(), wake_every=4)
+    wake_r, wake_w = os.pipe()
+    os.set_blocking(wake_r, False)
+    tap.wake_fd = wake_w
+    zero = np.zeros(3)
+    daemon = SimpleNamespace(
+        t=0.0, cdi=None, estimator=SimpleNamespace(tau_ext_hat=zero), q_r=zero, mode=1
+    )
+
+    def pending() -> int:
+        try:
+            return len(os.read(wake_r, 64))
+        except BlockingIOError:
+            return 0
+
+    try:
+        woken = []
+        for _ in range(12):
+            tap.on_cycle(daemon, zero, zero, zero)
+            assert pending() == 0  # nothing written in the record stage
+            tap.hand_off()
+            woken.append(pending())
+        assert woken == [0, 0, 0, 1] * 3
+        tap.hand_off()  # nothing due: nothing written
+        assert pending() == 0
+    finally:
+        os.close(wake_r)
+        os.close(wake_w)

@@ -165,6 +165,8 @@ class Daemon:
         """One cycle: read, decode, estimate, supervise, shape, control, sanitize, write, record."""
         stats = self.stats
         stage = stats.stage
+        if self.telemetry is not None:
+            self.telemetry.hand_off()  # wake the publisher as the cycle goes to sleep
         deadline = self.clock.begin_cycle(self.link, stats)  # sleeps to the slot, sends SYNC
         t0 = time.perf_counter_ns()
         self.link.collect(deadline)

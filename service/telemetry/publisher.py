@@ -4,8 +4,8 @@
   the sample into the preallocated ring and executes at most one accepted operator command.
   No lock, no wait, no allocation on the sample path.
 * ``TelemetryService`` owns one thread, at a low SCHED_FIFO priority when permitted (see
-  ``_scheduling``). Woken by the cycle
-  once per batch, right before the cycle sleeps, it publishes complete batches of
+  ``_scheduling``). Woken by the cycle once per batch (``TelemetryTap.hand_off``, right
+  before the cycle sleeps), it publishes complete batches of
   ``telemetry.batch`` samples on ``…/state``, new daemon events on ``…/events``, CDI changes
   on ``…/cdi``, answers ``…/status`` queries, and verifies ``…/cmd/*`` queries
   (safehrc.telemetry.auth) into the cycle's inbox, answering each with its result. The Zenoh
@@ -71,6 +71,7 @@ class TelemetryTap:
         """Non-blocking pipe to the telemetry thread, written once per batch (see below)."""
         self.wake_every = wake_every
         self._countdown = wake_every
+        self._wake_due = False
         self._kappa = FREE  # the last κ* noted: a change is published on …/cdi
 
     def on_cycle(
@@ -78,10 +79,7 @@ class TelemetryTap:
     ) -> None:
         """Copy the sample (t, q, q̂̇, τ_c, τ̂_d, q_r, mode) into the ring; run one command.
 
-        Once per batch the cycle wakes the telemetry thread through a pipe, at the end of its
-        record stage: the thread then takes the GIL while the cycle sleeps towards its next
-        deadline, rather than at a random moment — such as just before the cycle wakes, where
-        a thread holding the GIL (and perhaps preempted meanwhile) would delay the cycle.
+        Once per batch a wake-up of the telemetry thread falls due; ``hand_off`` sends it.
         """
         self.ring.push(
             daemon.t, q, dq_hat, tau_c, daemon.estimator.tau_ext_hat, daemon.q_r, daemon.mode
@@ -93,15 +91,28 @@ class TelemetryTap:
         self._countdown -= 1
         if self._countdown <= 0:
             self._countdown = self.wake_every
-            if self.wake_fd is not None:
-                with contextlib.suppress(OSError):  # full pipe: the thread is awake anyway
-                    os.write(self.wake_fd, b"\0")
+            self._wake_due = True
         if self.inbox:
             command = self.inbox.popleft()
             try:
                 command.result = execute(daemon, command)
             except Exception as exc:  # a command must never take the cycle down
                 command.result = {"v": 1, "ok": False, "status": "error", "detail": repr(exc)}
+
+    def hand_off(self) -> None:
+        """Wake the telemetry thread if a batch is due; the cycle calls it as it goes to sleep.
+
+        The pipe write gives up the GIL, and the woken thread may take it before the cycle
+        has it back: written in the record stage it cost that stage 83 µs p99 on the cycles
+        that wrote it (per-cycle traces, docs/telemetry.md). Written just before the sleep,
+        the thread's turn falls in the cycle's slack towards its next deadline, where the
+        cycle gives up the GIL anyway — not at a random moment, and not inside the cycle.
+        """
+        if self._wake_due:
+            self._wake_due = False
+            if self.wake_fd is not None:
+                with contextlib.suppress(OSError):  # full pipe: the thread is awake anyway
+                    os.write(self.wake_fd, b"\0")
 
     def note_cdi(self, t: float, kappa: Any, iota: float) -> None:
         """The diagnoser's decision changed: κ* (class), ι (confidence); published on …/cdi."""
