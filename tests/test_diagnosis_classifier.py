@@ -98,3 +98,71 @@ def test_bad_model_files_are_config_errors(tmp_path: Path) -> None:
         ForwardPass(arrays, entry, "m.npz")
     with pytest.raises(ConfigError, match="family"):
         ForwardPass(arrays, {"family": "knn"}, "m.npz")
+
+
+@pytest.mark.parametrize("hidden", [(9,), (7, 5)], ids=["one-layer", "two-layer"])
+def test_ensemble_forward_pass_is_the_mean_of_the_members_predict_proba(
+    tmp_path: Path, hidden: tuple[int, ...]
+) -> None:
+    """K MLPs stored as one wide network (side by side, then block-diagonal) give exactly the
+    mean of the members' probabilities — and differ from every single member."""
+    from sklearn.pipeline import Pipeline
+
+    from safehrc.diagnosis.classifier import Ensemble, export_ensemble
+
+    x, y = _data()
+    members = []
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConvergenceWarning)
+        for seed in (0, 1000, 2000):
+            pipe = Pipeline(
+                [
+                    ("scale", StandardScaler()),
+                    (
+                        "model",
+                        MLPClassifier(
+                            hidden_layer_sizes=hidden,
+                            activation="tanh",
+                            max_iter=60,
+                            random_state=seed,
+                        ),
+                    ),
+                ]
+            )
+            members.append(pipe.fit(x[:400], y[:400]))
+    ensemble = Ensemble(members)
+    expected = ensemble.predict_proba(x[400:])
+    arrays, entry = export_ensemble(members)
+    assert entry["members"] == 3 and arrays["W0"].shape == (12, 3 * hidden[0])
+    write_npz(tmp_path / "e.npz", arrays, {"model": entry})
+    loaded, meta = read_npz(tmp_path / "e.npz")
+    fwd = ForwardPass(loaded, meta["model"], "e.npz")
+    np.testing.assert_allclose(fwd.batch_proba(x[400:]), expected, rtol=1e-9, atol=1e-12)
+    single = np.array([fwd.proba(row).copy() for row in x[400:]])
+    np.testing.assert_allclose(single, expected, rtol=1e-9, atol=1e-12)
+    np.testing.assert_array_equal(ensemble.predict(x[400:]), expected.argmax(axis=1))
+    for member in members:  # the mean is not any one member's answer
+        assert np.abs(member.predict_proba(x[400:]) - expected).max() > 1e-3
+    # one member exports as the single model it is; a wrong output width is refused
+    one, one_entry = export_ensemble(members[:1])
+    assert "members" not in one_entry and one["W0"].shape == (12, hidden[0])
+    with pytest.raises(ConfigError, match="members"):
+        ForwardPass(loaded, {**meta["model"], "members": 2}, "e.npz")
+
+
+def test_ensemble_export_refuses_members_of_different_rows() -> None:
+    from sklearn.pipeline import Pipeline
+
+    from safehrc.diagnosis.classifier import export_ensemble
+
+    x, y = _data()
+    members = []
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConvergenceWarning)
+        for rows in (slice(0, 400), slice(100, 500)):
+            pipe = Pipeline(
+                [("scale", StandardScaler()), ("model", MLPClassifier((5,), max_iter=20))]
+            )
+            members.append(pipe.fit(x[rows], y[rows]))
+    with pytest.raises(ValueError, match="same rows"):
+        export_ensemble(members)

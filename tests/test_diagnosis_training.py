@@ -192,3 +192,37 @@ def test_gate_on_uniform_runs_leaves_the_corner_runs_out() -> None:
     assert max(uniform["level_nm"]) <= 1.0
     assert "1 corner runs left out" in uniform["measured_on"]
     assert str(4 * per_run) in uniform["measured_on"]
+
+
+def test_members_fit_an_ensemble_that_the_cdi_runtime_loads(dataset: Path, tmp_path: Path) -> None:
+    """``--members 2``: the chosen MLP twice (seeds 0 and 1000) stored as one network; the
+    runtime's probabilities are the mean of the two members', and the single model's file is
+    what ``--members 1`` always wrote."""
+    from safehrc.diagnosis.classifier import ForwardPass
+    from safehrc.diagnosis.runtime import CdiRuntime
+
+    assert _fit(dataset, tmp_path / "one.npz") == 0
+    assert _fit(dataset, tmp_path / "two.npz", "--members", "2") == 0
+    assert _fit(dataset, tmp_path / "two-j2.npz", "--members", "2", "--jobs", "2") == 0
+    assert (tmp_path / "two.npz").read_bytes() == (tmp_path / "two-j2.npz").read_bytes()
+    one_arrays, one = read_npz(tmp_path / "one.npz")
+    two_arrays, two = read_npz(tmp_path / "two.npz")
+    assert one["model"]["family"] == "mlp"  # this data set's choice (an LDA would be exit 2)
+    assert "members" not in one["model"] and two["model"]["members"] == 2
+    assert two["model"]["hidden"] == [2 * h for h in one["model"]["hidden"]]
+    assert two["trained_by"].endswith("--members 2") and one["trained_by"].endswith("visible")
+    h = one["model"]["hidden"][0]
+    # member 1 is the single model (the same seed), side by side with member 2
+    np.testing.assert_array_equal(two_arrays["W0"][:, :h], one_arrays["W0"])
+    assert not np.array_equal(two_arrays["W0"][:, h:], one_arrays["W0"])
+    runtime = CdiRuntime.load(tmp_path / "two.npz", 3, 0.001)
+    assert runtime is not None
+    x = np.random.default_rng(0).standard_normal((5, len(two["features"])))
+    single = ForwardPass(one_arrays, one["model"], "one.npz").batch_proba(x)
+    both = ForwardPass(two_arrays, two["model"], "two.npz").batch_proba(x)
+    np.testing.assert_allclose(both.sum(axis=1), 1.0)
+    assert np.abs(both - single).max() > 1e-6
+
+
+def test_members_must_be_positive(dataset: Path, tmp_path: Path) -> None:
+    assert _fit(dataset, tmp_path / "m.npz", "--members", "0") == 2

@@ -10,6 +10,13 @@ Families that export *exactly* (the forward pass reproduces ``predict_proba`` to
   Arrays ``coef``, ``intercept``.
 
 Every model is preceded by a ``StandardScaler`` (arrays ``scaler_mean``, ``scaler_scale``).
+
+**Ensembles** (``meta.model.members`` = K > 1, MLPs only; ``safehrc train fit --members K``):
+K MLPs of the same architecture, fitted on the same rows with different seeds, whose class
+probabilities are averaged (``Ensemble``). They are stored as one wider network: the first
+layers side by side (W0 of shape (d, K·h)), each further layer block-diagonal, so the output
+holds K × 3 logits, member by member; the forward pass takes each member's softmax and the
+mean. One network of K·h hidden units costs one matrix product per layer, as a single model.
 kNN and SVM are validated in the grid (Tab. 4.1/4.2) but are not exported: an exact kNN needs the
 whole training set in the model file (≈ 20 k × 36 floats, several MB, and O(N) distances per
 cycle), and SVC's ``predict_proba`` is libsvm's Platt scaling with pairwise coupling fitted by
@@ -69,6 +76,56 @@ def export_arrays(scaler: Any, model: Any) -> tuple[dict[str, FloatArray], dict[
         entry = {"family": "lda", "solver": model.solver}
     else:
         raise ValueError(f"cannot export {type(model).__name__}: exportable are {EXPORTABLE}")
+    return arrays, entry
+
+
+class Ensemble:
+    """K fitted Pipeline(StandardScaler, MLPClassifier) members; p = the mean of theirs."""
+
+    def __init__(self, members: list[Any]) -> None:
+        if not members:
+            raise ValueError("an ensemble needs at least one member")
+        self.members = members
+        self.classes_ = members[0].classes_
+
+    def predict_proba(self, x: Any) -> FloatArray:
+        return np.mean([m.predict_proba(x) for m in self.members], axis=0)
+
+    def predict(self, x: Any) -> NDArray[np.int64]:
+        return np.argmax(self.predict_proba(x), axis=1).astype(np.int64)
+
+
+def export_ensemble(members: list[Any]) -> tuple[dict[str, FloatArray], dict[str, Any]]:
+    """Arrays and ``meta["model"]`` of K fitted Pipeline(scale, MLP) members as one network
+    (module docstring, "Ensembles"); the members must share the scaler and the architecture."""
+    from sklearn.neural_network import MLPClassifier
+
+    if len(members) == 1:
+        return export_arrays(members[0].named_steps["scale"], members[0].named_steps["model"])
+    scalers = [m.named_steps["scale"] for m in members]
+    models = [m.named_steps["model"] for m in members]
+    if not all(isinstance(m, MLPClassifier) for m in models):
+        raise ValueError("an ensemble is of MLPs (other families fit the same model each seed)")
+    first, entry = export_arrays(scalers[0], models[0])
+    for scaler in scalers[1:]:
+        if not (
+            np.array_equal(scaler.mean_, scalers[0].mean_)
+            and np.array_equal(scaler.scale_, scalers[0].scale_)
+        ):
+            raise ValueError("ensemble members must be fitted on the same rows (same scaler)")
+    shapes = [[w.shape for w in m.coefs_] for m in models]
+    activations = {m.activation for m in models}
+    if any(s != shapes[0] for s in shapes) or len(activations) > 1:
+        raise ValueError("ensemble members must share the architecture and activation")
+    from scipy.linalg import block_diag
+
+    arrays = {"scaler_mean": first["scaler_mean"], "scaler_scale": first["scaler_scale"]}
+    for i in range(len(models[0].coefs_)):
+        weights = [np.asarray(m.coefs_[i], dtype=np.float64) for m in models]
+        arrays[f"W{i}"] = np.hstack(weights) if i == 0 else block_diag(*weights)
+        arrays[f"b{i}"] = np.concatenate([np.asarray(m.intercepts_[i]) for m in models])
+    entry["hidden"] = [len(members) * h for h in entry["hidden"]]
+    entry["members"] = len(members)
     return arrays, entry
 
 
@@ -160,8 +217,12 @@ class ForwardPass:
                     file, f"layer {i}", f"weights ({width}, k) and bias (k,)", w.shape
                 )
             width = w.shape[1]
-        if width != 3:
-            raise ConfigError(file, "output layer", "3 outputs (collision, contact, free)", width)
+        self.members = int(model.get("members", 1))
+        if self.members < 1 or (self.members > 1 and family != "mlp"):
+            raise ConfigError(file, "meta.model.members", "1, or K > 1 for an mlp", self.members)
+        if width != 3 * self.members:
+            expected = f"3 outputs (collision, contact, free) × {self.members} members"
+            raise ConfigError(file, "output layer", expected, width)
         self.n_features = d
         # The scaler folded into the first layer: ((x − μ)/σ) W + b = x (W/σ) + (b − (μ/σ) W).
         self._w0 = self.weights[0] * self.inv_scale[:, None]
@@ -180,6 +241,8 @@ class ForwardPass:
             np.dot(h, self.weights[i], out=nxt)
             nxt += self.biases[i]
             h = nxt
+        if self.members > 1:
+            return self._ensemble_proba(h)
         # softmax of 3 logits in Python floats (cheaper than 4 numpy calls), as sklearn's:
         # subtract the max, exponentiate, normalise
         a, b, c = h.tolist()
@@ -192,6 +255,22 @@ class ForwardPass:
         p[2] = ec / total
         return p
 
+    def _ensemble_proba(self, logits: FloatArray) -> FloatArray:
+        """The mean of the members' softmaxes of K × 3 logits, into ``self.p``."""
+        p = self.p
+        p[:] = 0.0
+        values = logits.tolist()
+        for k in range(0, 3 * self.members, 3):
+            a, b, c = values[k : k + 3]
+            top = max(a, b, c)
+            ea, eb, ec = math.exp(a - top), math.exp(b - top), math.exp(c - top)
+            total = ea + eb + ec
+            p[0] += ea / total
+            p[1] += eb / total
+            p[2] += ec / total
+        p /= self.members
+        return p
+
     def batch_proba(self, features: FloatArray) -> FloatArray:
         """(N, 3) probabilities of (N, d) feature rows (same arithmetic, for tests/reports)."""
         z = (np.asarray(features, dtype=np.float64) - self.mean) * self.inv_scale
@@ -200,10 +279,11 @@ class ForwardPass:
             z = z @ w + b
             if i < last:
                 _activate(z, self.activation)
-        z -= z.max(axis=1, keepdims=True)
+        z = z.reshape(z.shape[0], self.members, 3)
+        z -= z.max(axis=2, keepdims=True)
         np.exp(z, out=z)
-        z /= z.sum(axis=1, keepdims=True)
-        return z
+        z /= z.sum(axis=2, keepdims=True)
+        return z.mean(axis=1) if self.members > 1 else z[:, 0, :]
 
 
 def _activate(h: FloatArray, activation: str) -> None:

@@ -350,10 +350,12 @@ def diagnoser_likelihoods(
     seed: int,
     log: Any,
     fit_mask: NDArray[np.bool_] | None = None,
+    members: int = 1,
+    jobs: int = 1,
 ) -> dict[str, Any]:
     """Out-of-fold confusion matrices at each b on the training split (module doc, step 5);
-    each fold's model is fitted as the shipped one is, on ``fit_mask`` (default: the training
-    windows) within the other folds."""
+    each fold's model is fitted as the shipped one is (``members`` seeds), on ``fit_mask``
+    (default: the training windows) within the other folds."""
     from sklearn.model_selection import StratifiedGroupKFold
 
     train = ds.split == 0
@@ -365,8 +367,9 @@ def diagnoser_likelihoods(
         cv.split(fit_rows, ds.label[fit_rows], ds.group[fit_rows])
     ):
         held_groups = np.unique(ds.group[fit_rows[held_idx]])
-        est = make_estimator(spec, seed)
-        fit_balanced(est, x_all[fit_rows[fit_idx]], ds.label[fit_rows[fit_idx]])
+        est = fit_members(
+            spec, seed, members, x_all[fit_rows[fit_idx]], ds.label[fit_rows[fit_idx]], jobs
+        )
         predict = train & np.isin(ds.group, held_groups)
         oof[predict] = est.predict(x_all[predict])
         log(f"  likelihood fold {k + 1}/{LIKELIHOOD_FOLDS}: {int(predict.sum())} windows")
@@ -447,6 +450,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "default) or train on b = l only as the dissertation (none)",
     )
     parser.add_argument(
+        "--members",
+        type=int,
+        default=1,
+        help="final model: an ensemble of this many MLPs of the chosen architecture, seeds "
+        "seed, seed + 1000, …, probabilities averaged (default 1: one model)",
+    )
+    parser.add_argument(
         "--gate-on",
         choices=("all", "uniform"),
         default="all",
@@ -464,6 +474,8 @@ def _trained_by(args: argparse.Namespace) -> str:
     parts += [f"--early-windows {args.early_windows}"]
     if args.gate_on != "all":  # named only when set: models fitted before the option match
         parts += [f"--gate-on {args.gate_on}"]
+    if args.members != 1:
+        parts += [f"--members {args.members}"]
     return " ".join(parts)
 
 
@@ -472,6 +484,8 @@ def _check_args(args: argparse.Namespace) -> None:
         raise ConfigError("--folds", "", "at least 2", args.folds)
     if args.jobs < 1:
         raise ConfigError("--jobs", "", "at least 1", args.jobs)
+    if args.members < 1:
+        raise ConfigError("--members", "", "at least 1", args.members)
     if not 0 < args.rho_max <= 1:
         raise ConfigError("--rho-max", "", "a value in (0, 1]", args.rho_max)
     if args.relief_samples < 10 or args.relief_neighbors < 1:
@@ -512,7 +526,7 @@ def fit(args: argparse.Namespace, log: Any) -> dict[str, Any]:
 
 def _fit(args: argparse.Namespace, log: Any) -> dict[str, Any]:
     from safehrc.diagnosis import selection
-    from safehrc.diagnosis.classifier import export_arrays, write_npz
+    from safehrc.diagnosis.classifier import export_ensemble, write_npz
     from safehrc.diagnosis.features import batch_features, feature_names
 
     ds = load_dataset(args.dataset)
@@ -570,8 +584,11 @@ def _fit(args: argparse.Namespace, log: Any) -> dict[str, Any]:
     fit_rows = (ds.split == 0) & fit_mask
     fit_counts = {c: int(np.sum(ds.label[fit_rows] == i)) for i, c in enumerate(CLASSES)}
     log(f"final fit ({args.early_windows} early windows): {fit_counts}")
-    est = make_estimator(spec, args.seed)
-    fit_balanced(est, x_all[fit_rows][:, cols], ds.label[fit_rows])
+    if args.members > 1 and spec["family"] != "mlp":
+        expected = f"1 for the chosen {describe(spec)} (ensembles are of MLPs)"
+        raise ConfigError("--members", "", expected, args.members)
+    x_fit, y_fit = x_all[fit_rows][:, cols], ds.label[fit_rows]
+    est = fit_members(spec, args.seed, args.members, x_fit, y_fit, args.jobs)
     test_pred = est.predict(x_all[test][:, cols])
     hard_ok = est.predict(x_all[hard_test][:, cols]) == FREE if hard_test.any() else None
     test_conf = confusion(ds.label[test], test_pred)
@@ -581,7 +598,9 @@ def _fit(args: argparse.Namespace, log: Any) -> dict[str, Any]:
     curve = accuracy_vs_bias(b_pred, ds, b_rows, test_pred[ds.label[test] == FREE])
 
     log("diagnoser likelihoods (out-of-fold on the training split):")
-    lik = diagnoser_likelihoods(spec, x_all[:, cols], ds, args.seed, log, fit_mask)
+    lik = diagnoser_likelihoods(
+        spec, x_all[:, cols], ds, args.seed, log, fit_mask, args.members, args.jobs
+    )
     prior = np.array([counts[c] for c in CLASSES], dtype=np.float64)
     prior /= prior.sum()
     test_pred_all = np.full(ds.label.shape, -1, dtype=np.int64)
@@ -594,7 +613,7 @@ def _fit(args: argparse.Namespace, log: Any) -> dict[str, Any]:
     b50 = _nearest(lik["bias_ms"], 50.0)
     confidences = rule_confidences(lik["likelihood"][b50], prior.tolist())
 
-    arrays, model_entry = export_arrays(est.named_steps["scale"], est.named_steps["model"])
+    arrays, model_entry = export_ensemble(est.members if args.members > 1 else [est])
     model_entry["spec"] = spec
     meta = {
         "version": 1,
@@ -666,6 +685,8 @@ def _fit(args: argparse.Namespace, log: Any) -> dict[str, Any]:
     }
 
 
+MEMBER_SEED_STRIDE = 1000
+"""Seeds of an ensemble's members: seed, seed + 1000, … (``member_seeds``)."""
 GATE_WINDOW_MS = 20
 GATE_QUANTILE = 0.999
 
@@ -803,6 +824,36 @@ def early_windows(ds: Dataset, gate: dict[str, Any], period_s: float) -> NDArray
     peak = np.abs(ds.windows[:, -width:, :]).max(axis=1)
     visible = (peak > level).any(axis=1)
     return ds.event & (ds.bias_ms < ds.window) & visible
+
+
+def member_seeds(seed: int, members: int) -> list[int]:
+    """Seeds of an ensemble's members: ``seed`` first, so that one member is the single model."""
+    return [seed + MEMBER_SEED_STRIDE * k for k in range(members)]
+
+
+def fit_members(
+    spec: dict[str, Any],
+    seed: int,
+    members: int,
+    x: FloatArray,
+    y: NDArray[np.integer],
+    jobs: int = 1,
+) -> Any:
+    """The chosen model fitted as ``fit_balanced`` does: one pipeline (``members`` = 1) or an
+    ``Ensemble`` of ``members`` pipelines that differ only in their seed (``jobs`` processes;
+    the result does not depend on it)."""
+    from joblib import Parallel, delayed
+
+    from safehrc.diagnosis.classifier import Ensemble
+
+    seeds = member_seeds(seed, members)
+    if members == 1 or jobs == 1:
+        fitted = [fit_balanced(make_estimator(spec, s), x, y) for s in seeds]
+    else:
+        fitted = Parallel(n_jobs=min(jobs, members))(
+            delayed(fit_balanced)(make_estimator(spec, s), x, y) for s in seeds
+        )
+    return fitted[0] if members == 1 else Ensemble(list(fitted))
 
 
 def fit_balanced(est: Any, x: FloatArray, y: NDArray[np.integer]) -> Any:
