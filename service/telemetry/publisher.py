@@ -103,7 +103,7 @@ class TelemetryTap:
         """Wake the telemetry thread if a batch is due; the cycle calls it as it goes to sleep.
 
         The pipe write gives up the GIL, and the woken thread may take it before the cycle
-        has it back: written in the record stage it cost that stage 83 µs p99 on the cycles
+        has it back: written in the record stage it cost that stage 83–92 µs p99 on the cycles
         that wrote it (per-cycle traces, docs/telemetry.md). Written just before the sleep,
         the thread's turn falls in the cycle's slack towards its next deadline, where the
         cycle gives up the GIL anyway — not at a random moment, and not inside the cycle.
