@@ -308,12 +308,7 @@ def plan_runs(
         rng = np.random.default_rng([seed, stream, r])
         family = families[r % len(families)]
         trajectory = draw_trajectory(rng, family, model, limits)
-        n = config.dof
-        plant = {
-            "coulomb_nm": [round(float(v), 4) for v in rng.uniform(0.0, 0.3, n)],
-            "viscous_nms": [round(float(v), 4) for v in rng.uniform(0.0, 0.2, n)],
-            "inertia_scale": round(float(rng.uniform(0.97, 1.03)), 4),
-        }
+        plant = draw_plant(rng, config.dof, (0.0, 0.3), (0.0, 0.2), (0.97, 1.03))
         generator = _generator(rng, rate_per_min, collision_share)
         plans.append(
             RunPlan(
@@ -327,6 +322,22 @@ def plan_runs(
             )
         )
     return plans
+
+
+def draw_plant(
+    rng: np.random.Generator,
+    n: int,
+    coulomb_nm: tuple[float, float],
+    viscous_nms: tuple[float, float],
+    inertia_scale: tuple[float, float],
+) -> dict[str, Any]:
+    """A run's plant variation, uniform in the given ranges (per joint for the friction; one
+    inertia scale), rounded as recorded in the data set's meta; draws in this order."""
+    return {
+        "coulomb_nm": [round(float(v), 4) for v in rng.uniform(*coulomb_nm, n)],
+        "viscous_nms": [round(float(v), 4) for v in rng.uniform(*viscous_nms, n)],
+        "inertia_scale": round(float(rng.uniform(*inertia_scale)), 4),
+    }
 
 
 def corner_plans(
@@ -354,11 +365,7 @@ def corner_plans(
         rng = np.random.default_rng([seed, CORNER_STREAM, k])
         trajectory = draw_trajectory(rng, "fast", model, limits, target=CORNER_TARGET)
         low, high = (0.97, 0.975) if k % 2 == 0 else (1.025, 1.03)
-        plant = {
-            "coulomb_nm": [round(float(v), 4) for v in rng.uniform(0.25, 0.3, n)],
-            "viscous_nms": [round(float(v), 4) for v in rng.uniform(0.15, 0.2, n)],
-            "inertia_scale": round(float(rng.uniform(low, high)), 4),
-        }
+        plant = draw_plant(rng, n, (0.25, 0.3), (0.15, 0.2), (low, high))
         generator = _generator(rng, rate_per_min, collision_share)
         index = first_index + k
         plans.append(
