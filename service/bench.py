@@ -220,7 +220,7 @@ def two_process_run(
     events = workdir / "events.jsonl"
     lines = events.read_text().splitlines() if events.is_file() else []
     summary["mode_changes"] = [  # when a run ends STOPPED or FAULT, when it went there
-        {k: e.get(k) for k in ("t_s", "from", "to")}
+        {k: e.get(k) for k in ("t_s", "from", "to")} | _stop_context(e.get("flight_record"))
         for e in map(json.loads, lines)
         if e.get("kind") == "mode"
     ]
@@ -228,6 +228,19 @@ def two_process_run(
         line for line in daemon.stderr.splitlines() if line.startswith("realtime ")
     ]
     return summary
+
+
+def _stop_context(record: dict[str, Any] | None) -> dict[str, Any]:
+    """What a collision stop's flight record says about its cause (empty without one): the
+    cycles of the record in which some drive gave no current TPDO (the joint ran on the
+    observer's prediction), and the largest |τ̂_d| [N·m] it saw."""
+    if not record or not record.get("q"):
+        return {}
+    everyone = (1 << len(record["q"][0])) - 1
+    return {
+        "stale_cycles_before": sum(m != everyone for m in record["fresh_mask"]),
+        "tau_ext_hat_peak_nm": round(max(abs(v) for row in record["tau_ext_hat"] for v in row), 3),
+    }
 
 
 def _wait_for_line(proc: subprocess.Popen[str], prefix: str, timeout_s: float) -> None:

@@ -63,6 +63,22 @@ def test_a_collision_stops_and_holds_the_arm_until_a_reset(collision: SimResult)
     assert event["truth"] == "collision" and event["decision"] == "collision"
 
 
+def test_a_collision_stop_is_reported_with_its_flight_record(collision: SimResult):
+    """The STOPPED event carries the last 200 cycles up to the stop, as a fault does: the CDI's
+    collision decision in its last row, every drive reporting (fresh_mask), τ̂_d rising."""
+    stop = [e for e in collision.events if e.get("kind") == "mode" and e["to"] == "STOPPED"]
+    assert len(stop) == 1
+    record = stop[0]["flight_record"]
+    assert len(record["t"]) == 200 and record["t"][-1] <= stop[0]["t_s"]
+    assert stop[0]["t_s"] - record["t"][-1] <= 2 * T  # up to the cycle of the stop
+    assert record["cdi_decision"][-1] == 0  # collision (diagnosis.COLLISION)
+    assert set(record["fresh_mask"]) == {0b111}
+    tau = np.abs(np.asarray(record["tau_ext_hat"]))
+    assert tau[-1].max() > 3 * tau[:100].max()
+    others = [e for e in collision.events if e.get("kind") == "mode" and e["to"] != "STOPPED"]
+    assert others and all("flight_record" not in e for e in others)
+
+
 def test_a_contact_makes_the_arm_compliant_then_it_resumes():
     push = InteractionSpec(kind="contact", at_s=4.0, duration_s=1.0, peak_nm=(0.0, 4.0, 3.0))
     result = _with(push, duration_s=7.0)

@@ -151,3 +151,18 @@ def test_a_spin_as_long_as_the_period_is_refused(tmp_path):
     path.write_text(text)
     with pytest.raises(ConfigError, match=r"loop\.spin_us"):
         load_config(path)
+
+
+def test_bench_reads_a_collision_stops_cause_from_its_flight_record():
+    """``bench loop``/``soak`` mode changes: a STOPPED event's flight record is summed up as the
+    cycles with a drive on the observer's prediction (fresh_mask not all joints) and the |τ̂_d|
+    peak; a mode change without a record adds nothing."""
+    from safehrc.bench import _stop_context
+
+    record = {
+        "q": [[0.0, 0.0, 0.0]] * 4,
+        "fresh_mask": [0b111, 0b101, 0b011, 0b111],
+        "tau_ext_hat": [[0.1, -0.2, 0.0], [0.3, -4.25, 0.1], [0.0, 0.0, 2.0], [1.0, 0.0, 0.0]],
+    }
+    assert _stop_context(record) == {"stale_cycles_before": 2, "tau_ext_hat_peak_nm": 4.25}
+    assert _stop_context(None) == {} and _stop_context({"q": []}) == {}

@@ -126,6 +126,8 @@ class Daemon:
         self._enable_deadline_cycles = int(config.drives.enable_timeout_s / config.period_s)
         self._enabling_cycles = 0
         self._fault: Fault | None = None
+        self._stop_event: dict[str, Any] | None = None
+        """A collision stop's mode event, reported with its flight record after the write."""
         self._stop_ramp: tuple[int, np.ndarray] | None = None
         self.telemetry: TelemetryTap | None = None
         """Set by safehrc.telemetry's service: ring copy + operator commands in the record stage."""
@@ -213,6 +215,9 @@ class Daemon:
             # (counted as an overrun) but the drive still latches this target.
             k = self.link.cycle
             self._tau_sent[k % 2] = self._tau_sent[(k - 1) % 2]
+        if self._stop_event is not None:
+            self._report_stop(self._stop_event)
+            self._stop_event = None
         if self._fault is not None:
             self._report_fault(self._fault)
             self._fault = None
@@ -335,13 +340,24 @@ class Daemon:
         self.events.append(event)
         self.log(f"FAULT at t={self.t:.3f} s: {fault.kind}: {fault.message}")
 
+    def _report_stop(self, event: dict[str, Any]) -> None:
+        """A collision stop (STOPPED) goes out as a fault does: with the last cycles of state
+        and command, taken once the cycle's torque is written — what the CDI saw, and whether
+        every drive was reporting (``fresh_mask``), is what one asks of a stop afterwards."""
+        event["flight_record"] = self.recorder.last(FLIGHT_RECORD_CYCLES)
+        self.events.append(event)
+
     def _set_mode(self, mode: Mode) -> None:
         if mode is self.mode:
             return
         change = {"t_s": round(self.t, 6), "from": self.mode.name, "to": mode.name}
         self.mode = mode
         self.mode_changes.append(change)
-        self.events.append({"kind": "mode", **change, "cycle": self.link.cycle})
+        event = {"kind": "mode", **change, "cycle": self.link.cycle}
+        if mode is Mode.STOPPED:
+            self._stop_event = event  # reported at the end of the cycle, after the write
+        else:
+            self.events.append(event)
 
     def operator_reset(self) -> bool:
         """Clear a latched STOPPED (return to the task) or FAULT (drives fault-reset and
