@@ -80,18 +80,20 @@ def export_arrays(scaler: Any, model: Any) -> tuple[dict[str, FloatArray], dict[
 
 
 class Ensemble:
-    """K fitted Pipeline(StandardScaler, MLPClassifier) members; p = the mean of theirs."""
+    """K fitted Pipeline(StandardScaler, model) members; p = the mean of theirs. One member is
+    that model itself: it predicts exactly as the pipeline does (any exportable family)."""
 
     def __init__(self, members: list[Any]) -> None:
         if not members:
             raise ValueError("an ensemble needs at least one member")
         self.members = members
-        self.classes_ = members[0].classes_
 
     def predict_proba(self, x: Any) -> FloatArray:
         return np.mean([m.predict_proba(x) for m in self.members], axis=0)
 
     def predict(self, x: Any) -> NDArray[np.int64]:
+        if len(self.members) == 1:
+            return np.asarray(self.members[0].predict(x), dtype=np.int64)
         return np.argmax(self.predict_proba(x), axis=1).astype(np.int64)
 
 

@@ -613,7 +613,7 @@ def _fit(args: argparse.Namespace, log: Any) -> dict[str, Any]:
     b50 = _nearest(lik["bias_ms"], 50.0)
     confidences = rule_confidences(lik["likelihood"][b50], prior.tolist())
 
-    arrays, model_entry = export_ensemble(est.members if args.members > 1 else [est])
+    arrays, model_entry = export_ensemble(est.members)
     model_entry["spec"] = spec
     meta = {
         "version": 1,
@@ -839,9 +839,9 @@ def fit_members(
     y: NDArray[np.integer],
     jobs: int = 1,
 ) -> Any:
-    """The chosen model fitted as ``fit_balanced`` does: one pipeline (``members`` = 1) or an
-    ``Ensemble`` of ``members`` pipelines that differ only in their seed (``jobs`` processes;
-    the result does not depend on it)."""
+    """The chosen model fitted as ``fit_balanced`` does, as an ``Ensemble`` of ``members``
+    pipelines that differ only in their seed (``members`` = 1: the single model; ``jobs``
+    processes, the result does not depend on it)."""
     from joblib import Parallel, delayed
 
     from safehrc.diagnosis.classifier import Ensemble
@@ -853,7 +853,7 @@ def fit_members(
         fitted = Parallel(n_jobs=min(jobs, members))(
             delayed(fit_balanced)(make_estimator(spec, s), x, y) for s in seeds
         )
-    return fitted[0] if members == 1 else Ensemble(list(fitted))
+    return Ensemble(list(fitted))
 
 
 def fit_balanced(est: Any, x: FloatArray, y: NDArray[np.integer]) -> Any:
