@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from safehrc.config import PROJECT_ROOT, LinearConstraint, load_config
-from safehrc.sim_plant.scenario import FaultSpec, load_scenario
+from safehrc.sim_plant.scenario import DisturbanceSpec, FaultSpec, load_scenario
 from safehrc.simulate import SimResult, run_simulation
 
 CONFIG = load_config(PROJECT_ROOT / "config/planar3.yaml")
@@ -189,6 +189,60 @@ def test_tpdo_loss_is_held_within_budget_then_faults(cycles):
     after = tel["t"] > fault["t_s"]
     assert np.abs(tel["q"][after] - tel["q"][k0 + hold]).max() < 1e-3
     assert np.abs(tel["dq_hat"][after][-1]).max() < 0.1 * np.abs(tel["dq_hat"][k0 - 1]).max()
+
+
+def _hold_budget(cycles: int):
+    return dataclasses.replace(
+        CONFIG, supervisor=dataclasses.replace(CONFIG.supervisor, tpdo_hold_cycles=cycles)
+    )
+
+
+def _all_drop(cycles: int) -> list[FaultSpec]:
+    return [
+        FaultSpec(kind="drop_tpdo", node=n, start_s=1.0, duration_s=cycles * T) for n in (1, 2, 3)
+    ]
+
+
+@pytest.mark.parametrize("cycles", [15, 31, 45])
+def test_a_long_tpdo_loss_in_free_motion_ends_without_a_false_collision(cycles):
+    """Held for tens of cycles (budget 50, as the realtime benchmarks run), the model's
+    prediction drifts from the arm — d̂ is held with the observer's own error in it — and the
+    encoders' return leaves a gap of ≈ 0.2 mrad after 31 cycles. The ISMO reads that gap as an
+    acceleration error (``_resynchronise``): τ̂_d stays within free motion's own range, the
+    CDI calls no collision, and the torque steps by less than twice free motion's largest
+    step (0.8 vs 0.6 N·m at 31). (Fed through the injection, 31 cycles made a −5 N·m τ̂_d
+    spike, torque steps at the 5 N·m/cycle rate limit and a collision stop; 45, 8.4 N·m.)"""
+    result = _run(*_all_drop(cycles), config=_hold_budget(50))
+    assert result.metrics["faults"] == []
+    tel = result.telemetry
+    k0 = int(np.flatnonzero(tel["fresh_mask"] != 0b111)[0])
+    back = k0 + cycles
+    assert np.all(tel["fresh_mask"][back:] == 0b111)
+    tau_hat, tau_c = tel["tau_ext_hat"], tel["tau_c"]
+    free = slice(k0 - 500, k0)  # the same motion just before, every encoder current
+    after = slice(back, back + 200)
+    assert np.abs(tau_hat[after]).max() < np.abs(tau_hat[free]).max() + 0.1
+    kick = np.abs(np.diff(tau_c[back - 1 : back + 60], axis=0)).max()
+    assert kick < 2 * np.abs(np.diff(tau_c[free], axis=0)).max()  # was the 5 N·m rate limit
+    assert [m["to"] for m in result.metrics["reaction"]["mode_changes"]] == ["NOMINAL", "STOPPING"]
+    assert not np.any(tel["cdi_decision"][k0:] == 0)  # 0: collision
+
+
+def test_a_collision_during_a_tpdo_loss_is_seen_on_the_encoders_return():
+    """A square 8 N·m collision 12 cycles into a 31-cycle TPDO loss: the gap it leaves is
+    news, not noise — the CDI stops the arm within 5 cycles of the encoders' return."""
+    scenario = dataclasses.replace(
+        BASE,
+        faults=tuple(_all_drop(31)),
+        disturbances=(
+            DisturbanceSpec(kind="square", start_s=1.012, duration_s=0.15, joint_nm=(8, 8, 4)),
+        ),
+    )
+    result = run_simulation(_hold_budget(50), scenario, None, plots=False)
+    tel = result.telemetry
+    back_t = tel["t"][int(np.flatnonzero(tel["fresh_mask"] != 0b111)[-1]) + 1]
+    (stop,) = [m for m in result.metrics["reaction"]["mode_changes"] if m["to"] == "STOPPED"]
+    assert back_t <= stop["t_s"] <= back_t + 5 * T
 
 
 @pytest.mark.parametrize("kind", ["momentum", "finite_difference"])

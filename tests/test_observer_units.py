@@ -262,3 +262,47 @@ def test_config_checks_friction_vectors(tmp_path: Path):
         load_config(_write_config(tmp_path, half))
     with pytest.raises(ConfigError, match=r"observer\.ismo\.discretization"):
         load_config(_write_config(tmp_path, {"kind": "ismo", "ismo": {"discretization": "rk4"}}))
+
+
+def _held_unit_mass(d_true: float, d_held: float, held: int, band: float):
+    """A unit-mass joint under a constant disturbance acceleration ``d_true``, observed with
+    d̂ = ``d_held`` when its encoder goes silent for ``held`` periods (``predict``), then the
+    first update after them. Returns the observer and the true q, q̇ at the return."""
+    obs = IntegralSlidingModeObserver(UnitMass(1), T, IsmoConfig(), gap_band_rad=[band])
+    q = lambda t: 0.1 + 0.5 * t + 0.5 * d_true * t * t  # noqa: E731
+    obs.update(np.array([q(0.0)]), np.zeros(1))
+    obs.update(np.array([q(T)]), np.zeros(1))
+    obs._x2[0] = 0.5 + d_true * T  # on the true state, with the held estimate's d̂
+    obs.d_hat[0] = obs.d_fast[0] = obs.d_out[0] = d_held
+    for _ in range(held):
+        obs.predict(np.zeros(1))
+    k = held + 2
+    return obs, q(k * T), 0.5 + d_true * k * T
+
+
+@pytest.mark.parametrize("held", [10, 30, 50])
+def test_the_gap_after_held_encoders_is_read_as_an_acceleration_error(held):
+    """Carried on the model with d̂ wrong by 0.5 rad/s², the prediction leaves a gap of
+    ½ a (N T)² at the encoder's return; the observer reads a back from it — d̂ moves to the
+    truth and x̂1 + T x̂2 onto the measurement — before its update, instead of feeding the gap
+    through the injection (which made a τ̂_d spike of tens of times the error)."""
+    obs, q_true, _ = _held_unit_mass(d_true=1.0, d_held=0.5, held=held, band=0.0)
+    gap = obs.x1_hat[0] + T * obs._x2[0] - q_true
+    assert gap == pytest.approx(-0.5 * 0.5 * ((held + 1) * T) ** 2, rel=0.1)
+    obs._resynchronise([q_true])
+    assert obs.d_hat[0] == pytest.approx(1.0, abs=0.05)
+    assert obs.x1_hat[0] + T * obs._x2[0] == pytest.approx(q_true, abs=1e-12)
+    assert obs._predicted == 0
+
+
+def test_a_gap_within_the_encoders_noise_band_is_not_read_as_news():
+    """A gap smaller than the band (quantisation) moves x̂1 onto the measurement and leaves d̂:
+    over a short hold one count would otherwise read as several rad/s² (2 e/(N T)²)."""
+    count = 2 * math.pi / (2000 * 100)
+    obs, q_true, _ = _held_unit_mass(d_true=0.0, d_held=0.0, held=3, band=2 * count)
+    obs._resynchronise([q_true + count])
+    assert obs.d_hat[0] == 0.0
+    assert obs.x1_hat[0] + T * obs._x2[0] == pytest.approx(q_true + count, abs=1e-12)
+    obs, q_true, _ = _held_unit_mass(d_true=0.0, d_held=0.0, held=3, band=2 * count)
+    obs._resynchronise([q_true + 3 * count])  # one count of news beyond the band
+    assert obs.d_hat[0] == pytest.approx(2 * count / (4 * T) ** 2, rel=1e-9)

@@ -44,13 +44,30 @@ def friction_estimate(observer: ObserverConfig) -> FrictionModel | None:
     return FrictionModel(f.coulomb_nm, f.viscous_nms, f.smoothing_rad_s)
 
 
+GAP_BAND_COUNTS = 2.0
+"""A gap between the model's position and the encoder's return after held TPDOs that is within
+this many encoder counts is noise (quantisation ± the observer's own position error), handed to
+the ordinary update; only the rest is explained as an acceleration error (the ISMO's
+``_resynchronise``)."""
+
+
 def make_estimator(config: DaemonConfig, model: RobotModel) -> Estimator:
-    """The estimator that ``observer.kind`` names, on the daemon's model (M̂, Ĉ, Ĝ)."""
-    return make_observer(config.observer, model, config.period_s)
+    """The estimator that ``observer.kind`` names, on the daemon's model (M̂, Ĉ, Ĝ), told
+    the joints' encoder resolution."""
+    band = np.array(
+        [GAP_BAND_COUNTS * 2 * np.pi / (j.counts_per_rev * j.gear_ratio) for j in config.joints]
+    )
+    return make_observer(config.observer, model, config.period_s, band)
 
 
-def make_observer(observer: ObserverConfig, model: RobotModel, period_s: float) -> Estimator:
-    """``make_estimator`` from the observer section alone (benchmarks replay with it)."""
+def make_observer(
+    observer: ObserverConfig,
+    model: RobotModel,
+    period_s: float,
+    gap_band_rad: np.ndarray | None = None,
+) -> Estimator:
+    """``make_estimator`` from the observer section alone (benchmarks replay with it);
+    ``gap_band_rad`` (n,) [rad] the noise band of the position gap after held encoders."""
     from safehrc.estimation.ismo import IntegralSlidingModeObserver
     from safehrc.estimation.momentum import MomentumObserver, VelocitySource
     from safehrc.estimation.velocity import FilteredDifference
@@ -60,11 +77,13 @@ def make_observer(observer: ObserverConfig, model: RobotModel, period_s: float) 
     if kind == "finite_difference":
         return FilteredDifference(model.dof, period_s, observer.velocity_filter_s)
     if kind == "ismo":
-        return IntegralSlidingModeObserver(model, period_s, observer.ismo, friction)
+        return IntegralSlidingModeObserver(model, period_s, observer.ismo, friction, gap_band_rad)
     if kind == "momentum":
         velocity: VelocitySource
         if observer.momentum.velocity == "ismo":
-            velocity = IntegralSlidingModeObserver(model, period_s, observer.ismo, friction)
+            velocity = IntegralSlidingModeObserver(
+                model, period_s, observer.ismo, friction, gap_band_rad
+            )
         else:
             velocity = FilteredDifference(model.dof, period_s, observer.velocity_filter_s)
         return MomentumObserver(model, period_s, observer.momentum.k_o, velocity, friction)

@@ -229,6 +229,7 @@ class IntegralSlidingModeObserver:
         period_s: float,
         gains: IsmoConfig | None = None,
         friction: FrictionModel | None = None,
+        gap_band_rad: FloatArray | None = None,
     ) -> None:
         g = gains or IsmoConfig()
         n = model.dof
@@ -248,6 +249,8 @@ class IntegralSlidingModeObserver:
         self.smooth_gain = 1.0 - math.exp(-self.period_s / g.smooth_tau_s)
         trend = g.smooth_trend_tau_s
         self.trend_gain = 1.0 - math.exp(-self.period_s / trend) if trend > 0 else 0.0
+        band = np.zeros(n) if gap_band_rad is None else np.broadcast_to(gap_band_rad, (n,))
+        self.gap_band: list[float] = [float(b) for b in band]
         self.dq_hat = np.zeros(n)  # x̂2 (the controller's q̇)
         self.tau_ext_hat = np.zeros(n)
         self.sliding_norm = 0.0  # ‖s‖ [rad]
@@ -273,6 +276,7 @@ class IntegralSlidingModeObserver:
         self.tau_ext_hat.fill(0.0)
         self.sliding_norm = 0.0
         self._cycles = 0
+        self._predicted = 0  # periods carried on the model alone since the last measurement
 
     def _start(self, q: FloatArray) -> bool:
         """First samples: x̂1(0) = q(0) ('measured', then x̂2 from the first difference) or 0."""
@@ -302,6 +306,8 @@ class IntegralSlidingModeObserver:
         T = self.period_s
         rng = range(self.dof)
         ql = q.tolist()
+        if self._predicted:
+            self._resynchronise(ql)
         qp, x1, x2, sigma = self._qp, self.x1_hat, self._x2, self.sigma
         e1 = [x1[i] - qp[i] for i in rng]
         ce = g.alpha_s / (math.hypot(*e1) + g.delta_e)
@@ -389,4 +395,38 @@ class IntegralSlidingModeObserver:
         self.dq_hat[:] = x2
         self._qp = list(x1)
         self._q_prev[:] = x1
+        self._predicted += 1
         return self._q_prev
+
+    def _resynchronise(self, q: list[float]) -> None:
+        """The first encoders after ``predict``-ed periods: explain the gap between the model's
+        position and the measurement, and move the state to it, before the update runs.
+
+        Over the N = held + 1 periods since the last measurement the model ran with d̂ held,
+        so a gap e = x̂1 + T x̂2 − q is what an acceleration error a, constant over the span,
+        leaves: e = −a (N T)²/2. The observer takes a = −2 e/(N T)² as news about the
+        disturbance — d̂ (and its output filters) += a, x̂2 += a N T — and puts x̂1 on the
+        measurement, so the update starts with no innovation from the gap. Fed the gap
+        through the injection instead, the s-loop closes it within a few periods, and the
+        equivalent control reads the acceleration that takes as a disturbance: measured on
+        the Sec. 3.4 run without disturbance, 31 held cycles left a 0.2 mrad gap and a
+        −5 N·m τ̂_d spike on the encoder's return, which the CDI took for a collision."""
+        n_periods = self._predicted + 1
+        self._predicted = 0
+        T = self.period_s
+        span = n_periods * T
+        x1, x2 = self.x1_hat, self._x2
+        fb = 1.0 if self.feedback else 0.0
+        for i, band in enumerate(self.gap_band):
+            gap = x1[i] + T * x2[i] - q[i]
+            news = gap - band if gap > band else (gap + band if gap < -band else 0.0)
+            a = -2.0 * news / (span * span)
+            x2[i] += a * span
+            x1[i] = q[i] - T * x2[i]  # x̂1 + T x̂2 on the measurement
+            if fb:  # without the feedback d̂ is not in the model's acceleration: leave it
+                self.d_hat[i] += a
+                self.d_fast[i] += a
+                self.d_out[i] += a
+        self._qp = list(x1)  # the corrected x̂1 is the previous period's 'measurement': e1 = 0
+        self._q_prev[:] = x1
+        self.dq_hat[:] = x2
