@@ -369,6 +369,7 @@ def _bare_missed(f: dict[str, Any]) -> float | None:
 def _soak_rows(f: dict[str, Any]) -> list[Row]:
     w, b = f.get("wake_latency_us", {}), f.get("bare_wake_latency_us", {})
     faults = f.get("faults") or []
+    held = f.get("tpdo_missing") or {}  # soaks before it was recorded: —
     return [
         Row(
             "soak",
@@ -387,11 +388,14 @@ def _soak_rows(f: dict[str, Any]) -> list[Row]:
         ),
         Row(
             "soak",
-            "final mode; faults",
+            "final mode; faults; cycles a drive ran on the observer's prediction (no current "
+            "TPDO; hold budget)",
             "—",
             "—",
             f"{f.get('mode', '—')}; "
-            + (", ".join(f"{x['fault']} at {fmt(x['t_s'])} s" for x in faults) or "none"),
+            + (", ".join(f"{x['fault']} at {fmt(x['t_s'])} s" for x in faults) or "none")
+            + f"; {fmt(sum(held.values())) if held else '—'}"
+            + f" (budget {fmt(f.get('tpdo_hold_cycles'))})",
         ),
     ]
 
