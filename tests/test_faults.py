@@ -137,8 +137,8 @@ def test_non_finite_estimate_faults_in_the_same_cycle(monkeypatch: pytest.Monkey
             self.dq_hat = inner.dq_hat.copy()
             self.tau_ext_hat = inner.tau_ext_hat
 
-        def update(self, q, tau):
-            self.inner.update(q, tau)
+        def update(self, q, tau, news=None):
+            self.inner.update(q, tau, news)
             self.calls += 1
             self.dq_hat[:] = self.inner.dq_hat
             if self.calls == 800:
@@ -189,6 +189,12 @@ def test_tpdo_loss_is_held_within_budget_then_faults(cycles):
     after = tel["t"] > fault["t_s"]
     assert np.abs(tel["q"][after] - tel["q"][k0 + hold]).max() < 1e-3
     assert np.abs(tel["dq_hat"][after][-1]).max() < 0.1 * np.abs(tel["dq_hat"][k0 - 1]).max()
+    # the old samples fed from the fault on are not news: the observer puts the joints on
+    # them at rest (fed through the injection, the fault's record ended on τ̂_d = 829 N·m)
+    (event,) = [e for e in result.events if e["kind"] == "fault"]
+    peak_free = np.abs(tau_hat[k0 - 500 : k0]).max()
+    assert np.abs(event["flight_record"]["tau_ext_hat"][-1]).max() <= peak_free
+    assert np.abs(tau_hat[tel["t"] >= fault["t_s"]]).max() <= peak_free
 
 
 def _hold_budget(cycles: int):
@@ -209,9 +215,9 @@ def test_a_long_tpdo_loss_in_free_motion_ends_without_a_false_collision(cycles):
     prediction drifts from the arm — d̂ is held with the observer's own error in it — and the
     encoders' return leaves a gap of ≈ 0.2 mrad after 31 cycles. The ISMO reads that gap as an
     acceleration error (``_resynchronise``): τ̂_d stays within free motion's own range, the
-    CDI calls no collision, and the torque steps by less than twice free motion's largest
-    step (0.8 vs 0.6 N·m at 31). (Fed through the injection, 31 cycles made a −5 N·m τ̂_d
-    spike, torque steps at the 5 N·m/cycle rate limit and a collision stop; 45, 8.4 N·m.)"""
+    CDI calls no collision, and the torque steps within 0.5 N·m of free motion's largest
+    step. (Fed through the injection, 31 cycles made a −5 N·m τ̂_d spike, torque steps at the
+    5 N·m/cycle rate limit and a collision stop; 45, 8.4 N·m.)"""
     result = _run(*_all_drop(cycles), config=_hold_budget(50))
     assert result.metrics["faults"] == []
     tel = result.telemetry
@@ -221,9 +227,12 @@ def test_a_long_tpdo_loss_in_free_motion_ends_without_a_false_collision(cycles):
     tau_hat, tau_c = tel["tau_ext_hat"], tel["tau_c"]
     free = slice(k0 - 500, k0)  # the same motion just before, every encoder current
     after = slice(back, back + 200)
-    assert np.abs(tau_hat[after]).max() < np.abs(tau_hat[free]).max() + 0.1
-    kick = np.abs(np.diff(tau_c[back - 1 : back + 60], axis=0)).max()
-    assert kick < 2 * np.abs(np.diff(tau_c[free], axis=0)).max()  # was the 5 N·m rate limit
+    # per joint
+    assert np.all(np.abs(tau_hat[after]).max(axis=0) < np.abs(tau_hat[free]).max(axis=0) + 0.1)
+    kick = np.abs(np.diff(tau_c[back - 1 : back + 60], axis=0)).max(axis=0)
+    # within half a N·m (ten of the drive's torque quanta) of free motion's largest step;
+    # the observer before stepped at the 5 N·m/cycle rate limit
+    assert np.all(kick < np.abs(np.diff(tau_c[free], axis=0)).max(axis=0) + 0.5)
     assert [m["to"] for m in result.metrics["reaction"]["mode_changes"]] == ["NOMINAL", "STOPPING"]
     assert not np.any(tel["cdi_decision"][k0:] == 0)  # 0: collision
 
@@ -245,16 +254,23 @@ def test_a_collision_during_a_tpdo_loss_is_seen_on_the_encoders_return():
     assert back_t <= stop["t_s"] <= back_t + 5 * T
 
 
-@pytest.mark.parametrize("kind", ["momentum", "finite_difference"])
-def test_every_observer_kind_predicts_through_a_tpdo_loss(kind):
+@pytest.mark.parametrize(
+    ("kind", "velocity"),
+    [("momentum", "filtered_difference"), ("momentum", "ismo"), ("finite_difference", None)],
+)
+def test_every_observer_kind_predicts_through_a_tpdo_loss(kind, velocity):
     """The baseline observers hold a 5-cycle TPDO loss of two joints as the ISMO does (the
     test above): each ``predict``s the held joints within the encoder's resolution; the
-    momentum observer holds its residual and shows no spike on the encoders' return (the
+    momentum observer (its q̇ from a filtered difference or from an ISMO, which re-reads the
+    gap on the return) holds its residual and shows no spike on the encoders' return (the
     filtered difference estimates no τ̂_d)."""
+    observer = dataclasses.replace(CONFIG.observer, kind=kind)
+    if velocity is not None:
+        observer = dataclasses.replace(
+            observer, momentum=dataclasses.replace(observer.momentum, velocity=velocity)
+        )
     config = dataclasses.replace(  # the CDI model is the ISMO's: not for this τ̂_d
-        CONFIG,
-        observer=dataclasses.replace(CONFIG.observer, kind=kind),
-        cdi=dataclasses.replace(CONFIG.cdi, enabled=False),
+        CONFIG, observer=observer, cdi=dataclasses.replace(CONFIG.cdi, enabled=False)
     )
     faults = [FaultSpec(kind="drop_tpdo", node=n, start_s=1.0, duration_s=5 * T) for n in (1, 2)]
     config = dataclasses.replace(

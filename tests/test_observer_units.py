@@ -16,6 +16,7 @@ from hypothesis import strategies as st
 from safehrc.config import PROJECT_ROOT, IsmoConfig, load_config
 from safehrc.errors import ConfigError
 from safehrc.estimation.ismo import (
+    RESYNC_MAX_BAND_ACCEL,
     IntegralSlidingModeObserver,
     error_transition,
     implicit_boundary_layer,
@@ -149,7 +150,7 @@ def test_momentum_observer_is_a_first_order_lag_of_tau_d():
             self.dq_hat = np.zeros(1)
             self.k = 0
 
-        def update(self, q: np.ndarray, tau: np.ndarray) -> None:
+        def update(self, q: np.ndarray, tau: np.ndarray, news: np.ndarray | None = None) -> None:
             self.dq_hat[0] = tau_d * self.k * T  # v(t) = τ_d t (τ_c = 0)
             self.k += 1
 
@@ -264,45 +265,105 @@ def test_config_checks_friction_vectors(tmp_path: Path):
         load_config(_write_config(tmp_path, {"kind": "ismo", "ismo": {"discretization": "rk4"}}))
 
 
-def _held_unit_mass(d_true: float, d_held: float, held: int, band: float):
-    """A unit-mass joint under a constant disturbance acceleration ``d_true``, observed with
-    d̂ = ``d_held`` when its encoder goes silent for ``held`` periods (``predict``), then the
-    first update after them. Returns the observer and the true q, q̇ at the return."""
+def _observer_on_a_ramp(d_true: float, band: float) -> tuple[IntegralSlidingModeObserver, int]:
+    """A unit-mass joint under a constant disturbance acceleration ``d_true`` (q̈ = d, τ = 0),
+    observed until the observer has settled (e1 = v1 = 0, d̂ = d, x̂2 the velocity over the
+    period ahead). Returns it and the number of samples it has seen."""
     obs = IntegralSlidingModeObserver(UnitMass(1), T, IsmoConfig(), gap_band_rad=[band])
-    q = lambda t: 0.1 + 0.5 * t + 0.5 * d_true * t * t  # noqa: E731
-    obs.update(np.array([q(0.0)]), np.zeros(1))
-    obs.update(np.array([q(T)]), np.zeros(1))
-    obs._x2[0] = 0.5 + d_true * T  # on the true state, with the held estimate's d̂
-    obs.d_hat[0] = obs.d_fast[0] = obs.d_out[0] = d_held
+    k = 0
+    for k in range(3000):
+        obs.update(np.array([_ramp(d_true, k)]), np.zeros(1))
+    assert obs.d_hat[0] == pytest.approx(d_true, abs=1e-9)
+    return obs, k + 1
+
+
+def _ramp(d: float, k: int) -> float:
+    t = k * T
+    return 0.1 + 0.5 * t + 0.5 * d * t * t
+
+
+@pytest.mark.parametrize("held", [1, 3, 10, 30, 50])
+def test_the_gap_after_held_encoders_is_read_as_the_acceleration_error(held):
+    """Carried on the model for ``held`` periods with d̂ wrong by 0.5 rad/s², the prediction
+    leaves a gap of −a T² N (N − 1)/2 (N = held + 1) at the encoder's return; the observer
+    reads a back from it exactly — d̂ returns to the truth, x̂2 to the velocity over the
+    period into the return, x̂1 + T x̂2 onto the measurement — before its update, instead of
+    feeding the gap through the injection (which made a τ̂_d spike of tens of times the
+    error)."""
+    obs, k = _observer_on_a_ramp(d_true=1.0, band=0.0)
+    for name in ("d_hat", "d_fast", "d_out"):
+        getattr(obs, name)[0] = 1.5
     for _ in range(held):
         obs.predict(np.zeros(1))
-    k = held + 2
-    return obs, q(k * T), 0.5 + d_true * k * T
-
-
-@pytest.mark.parametrize("held", [10, 30, 50])
-def test_the_gap_after_held_encoders_is_read_as_an_acceleration_error(held):
-    """Carried on the model with d̂ wrong by 0.5 rad/s², the prediction leaves a gap of
-    ½ a (N T)² at the encoder's return; the observer reads a back from it — d̂ moves to the
-    truth and x̂1 + T x̂2 onto the measurement — before its update, instead of feeding the gap
-    through the injection (which made a τ̂_d spike of tens of times the error)."""
-    obs, q_true, _ = _held_unit_mass(d_true=1.0, d_held=0.5, held=held, band=0.0)
-    gap = obs.x1_hat[0] + T * obs._x2[0] - q_true
-    assert gap == pytest.approx(-0.5 * 0.5 * ((held + 1) * T) ** 2, rel=0.1)
-    obs._resynchronise([q_true])
-    assert obs.d_hat[0] == pytest.approx(1.0, abs=0.05)
-    assert obs.x1_hat[0] + T * obs._x2[0] == pytest.approx(q_true, abs=1e-12)
+    k += held
+    q_back = _ramp(1.0, k)
+    n = held + 1
+    gap = obs.x1_hat[0] + T * obs._x2[0] - q_back
+    assert gap == pytest.approx(0.5 * T * T * n * (n - 1) / 2, rel=1e-6)
+    obs._resynchronise([q_back], None)
+    assert obs.d_hat[0] == pytest.approx(1.0, abs=1e-6)
+    # x̂2 is the velocity over the period into the return (the update steps it on)
+    assert obs._x2[0] == pytest.approx((q_back - _ramp(1.0, k - 1)) / T, abs=1e-9)
+    assert obs.x1_hat[0] + T * obs._x2[0] == pytest.approx(q_back, abs=1e-12)
     assert obs._predicted == 0
 
 
+def test_after_held_encoders_the_update_goes_on_from_the_truth():
+    """The same through ``update``: 30 predicted periods with d̂ wrong by 0.5 rad/s², then the
+    encoders again — d̂ at the truth from the first update on (the ordinary update moves it
+    by less than 1e-4), and no innovation left for the injection to read as a disturbance.
+    Fed the gap through the injection (the observer before this), d̂ swung by rad/s²."""
+    obs, k = _observer_on_a_ramp(d_true=1.0, band=0.0)
+    obs.d_hat[0] = obs.d_fast[0] = obs.d_out[0] = 1.5
+    for _ in range(30):
+        obs.predict(np.zeros(1))
+    k += 30
+    swing = 0.0
+    for j in range(100):
+        obs.update(np.array([_ramp(1.0, k + j)]), np.zeros(1))
+        swing = max(swing, abs(obs.d_hat[0] - 1.0))
+    assert swing < 1e-4
+    assert obs.x1_hat[0] == pytest.approx(_ramp(1.0, k + 99), abs=1e-9)
+
+
+def _held(obs: IntegralSlidingModeObserver, periods: int) -> None:
+    for _ in range(periods):
+        obs.predict(np.zeros(1))
+
+
 def test_a_gap_within_the_encoders_noise_band_is_not_read_as_news():
-    """A gap smaller than the band (quantisation) moves x̂1 onto the measurement and leaves d̂:
-    over a short hold one count would otherwise read as several rad/s² (2 e/(N T)²)."""
+    """A gap smaller than the band (quantisation) moves x̂1 onto the measurement and leaves d̂;
+    one count beyond it is read as 2 count/(N (N − 1) T²). A hold too short for the band (its
+    width would stand for more than ``RESYNC_MAX_BAND_ACCEL``) is left to the update as is. A
+    joint whose sample is not news (the daemon's old sample past the hold budget) is put on
+    it at rest, d̂ unchanged."""
     count = 2 * math.pi / (2000 * 100)
-    obs, q_true, _ = _held_unit_mass(d_true=0.0, d_held=0.0, held=3, band=2 * count)
-    obs._resynchronise([q_true + count])
-    assert obs.d_hat[0] == 0.0
-    assert obs.x1_hat[0] + T * obs._x2[0] == pytest.approx(q_true + count, abs=1e-12)
-    obs, q_true, _ = _held_unit_mass(d_true=0.0, d_held=0.0, held=3, band=2 * count)
-    obs._resynchronise([q_true + 3 * count])  # one count of news beyond the band
-    assert obs.d_hat[0] == pytest.approx(2 * count / (4 * T) ** 2, rel=1e-9)
+    band = 2 * count
+    obs, k = _observer_on_a_ramp(d_true=0.0, band=band)
+    _held(obs, 10)
+    q_back = _ramp(0.0, k + 10)
+    obs._resynchronise([q_back + count], None)
+    assert obs.d_hat[0] == pytest.approx(0.0, abs=1e-9)
+    assert obs.x1_hat[0] + T * obs._x2[0] == pytest.approx(q_back + count, abs=1e-12)
+
+    obs, k = _observer_on_a_ramp(d_true=0.0, band=band)
+    _held(obs, 10)
+    obs._resynchronise([_ramp(0.0, k + 10) + 3 * count], None)  # one count beyond the band
+    assert obs.d_hat[0] == pytest.approx(2 * count / (11 * 10 * T * T), rel=1e-6)  # ahead: a > 0
+
+    held = next(h for h in range(1, 50) if 2 * band / ((h + 1) * h * T * T) <= 4.0)
+    assert held == 6 and RESYNC_MAX_BAND_ACCEL == 4.0  # the shipped encoders: from 6 on
+    obs, k = _observer_on_a_ramp(d_true=0.0, band=band)
+    _held(obs, held - 1)
+    before = (obs.x1_hat[0], obs._x2[0], obs.d_hat[0])
+    obs._resynchronise([_ramp(0.0, k + held - 1) + 5 * count], None)
+    assert (obs.x1_hat[0], obs._x2[0], obs.d_hat[0]) == before
+    assert obs._predicted == 0
+
+    obs, k = _observer_on_a_ramp(d_true=0.0, band=band)
+    _held(obs, 3)
+    d_before = obs.d_hat[0]
+    old = _ramp(0.0, k - 1)  # the newest sample, from before the hold
+    obs._resynchronise([old], np.array([False]))
+    assert (obs.x1_hat[0], obs._x2[0], obs.d_hat[0]) == (old, 0.0, d_before)  # at rest there
+    assert obs._predicted == 0

@@ -64,9 +64,9 @@ def _run(
             if STALL_FROM <= self.calls < STALL_FROM + stall_cycles:
                 time.sleep(1.5 * T)
 
-        def update(self, q, tau):
+        def update(self, q, tau, news=None):
             self._stall()
-            self.inner.update(q, tau)
+            self.inner.update(q, tau, news)
 
         def predict(self, tau):  # a cycle that holds a late TPDO stalls as well
             self._stall()

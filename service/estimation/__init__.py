@@ -3,9 +3,11 @@
 Every estimator is a pure step over a preallocated state with one interface, so the cycle does
 not care which one runs (``observer.kind``):
 
-    update(q, tau_applied) -> None     q [rad] (n,) of this cycle's encoders; tau_applied [N·m]
+    update(q, tau_applied, news=None)  q [rad] (n,) of this cycle's encoders; tau_applied [N·m]
                                        (n,) the joint torque the drives applied over the period
-                                       that ended at this cycle's SYNC
+                                       that ended at this cycle's SYNC; news (n,) bool which
+                                       joints' q is this cycle's reading (None: all; False: an
+                                       old sample fed once the hold budget is spent)
     predict(tau_applied) -> q̂          a cycle without every encoder (a TPDO held): advance on
                                        the model alone, τ̂_d held; q̂ [rad] (n,) the predicted
                                        position (for the held joints)
@@ -32,7 +34,9 @@ class Estimator(Protocol):
     dq_hat: np.ndarray
     tau_ext_hat: np.ndarray
 
-    def update(self, q: np.ndarray, tau_applied: np.ndarray) -> object: ...
+    def update(
+        self, q: np.ndarray, tau_applied: np.ndarray, news: np.ndarray | None = None
+    ) -> object: ...
     def predict(self, tau_applied: np.ndarray) -> np.ndarray: ...
 
 
@@ -45,10 +49,9 @@ def friction_estimate(observer: ObserverConfig) -> FrictionModel | None:
 
 
 GAP_BAND_COUNTS = 2.0
-"""A gap between the model's position and the encoder's return after held TPDOs that is within
-this many encoder counts is noise (quantisation ± the observer's own position error), handed to
-the ordinary update; only the rest is explained as an acceleration error (the ISMO's
-``_resynchronise``)."""
+"""Of the gap between the model's position and the encoder's return after held TPDOs, this many
+encoder counts are noise (quantisation and the observer's own position error): absorbed into
+x̂1, never read as an acceleration; only the rest is (the ISMO's ``_resynchronise``)."""
 
 
 def make_estimator(config: DaemonConfig, model: RobotModel) -> Estimator:

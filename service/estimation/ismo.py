@@ -116,6 +116,15 @@ from safehrc.models.base import FloatArray, RobotModel
 from safehrc.models.friction import FrictionModel
 
 IsmoGains = IsmoConfig
+
+RESYNC_MAX_BAND_ACCEL = 4.0
+"""[rad/s²] The gap after held encoders is read as news only when the noise band's width of it
+stands for at most this acceleration, 2 band/(N (N − 1) T²) (``_resynchronise``): with the
+shipped encoders (band = two counts, 63 µrad) from 6 held periods on. Over shorter holds the gap
+is mostly quantisation, and reading it amplifies that: 1–3-cycle losses every 37 ms (Sec. 3.4
+without disturbance) raised τ̂_d's RMS by 30 % (joint 1: 0.097 → 0.127 N·m); left to the
+update they cost nothing measurable. Measured crossover: a 5-cycle loss peaks at 0.26 N·m
+through the update and 0.33 read; an 8-cycle loss 0.42 through the update and 0.22 read."""
 """The gains are the config section itself (``observer.ismo``, declared in safehrc.config)."""
 
 
@@ -297,9 +306,13 @@ class IntegralSlidingModeObserver:
         self._q_prev[:] = q
         return True
 
-    def update(self, q: FloatArray, tau_applied: FloatArray) -> None:
+    def update(
+        self, q: FloatArray, tau_applied: FloatArray, news: np.ndarray | None = None
+    ) -> None:
         """Advance from the previous encoder time to this one, over which ``tau_applied``
-        [N·m] acted; ``q`` [rad] this cycle's encoders (module docstring, in that order)."""
+        [N·m] acted; ``q`` [rad] this cycle's encoders (module docstring, in that order).
+        ``news`` (n,) bool: which joints' q is this cycle's reading (None: all); it matters
+        only after ``predict``-ed periods (``_resynchronise``)."""
         if self._cycles < 2 and self._start(q):
             return
         g = self.gains
@@ -307,7 +320,7 @@ class IntegralSlidingModeObserver:
         rng = range(self.dof)
         ql = q.tolist()
         if self._predicted:
-            self._resynchronise(ql)
+            self._resynchronise(ql, news)
         qp, x1, x2, sigma = self._qp, self.x1_hat, self._x2, self.sigma
         e1 = [x1[i] - qp[i] for i in rng]
         ce = g.alpha_s / (math.hypot(*e1) + g.delta_e)
@@ -398,35 +411,53 @@ class IntegralSlidingModeObserver:
         self._predicted += 1
         return self._q_prev
 
-    def _resynchronise(self, q: list[float]) -> None:
+    def _resynchronise(self, q: list[float], news: np.ndarray | None) -> None:
         """The first encoders after ``predict``-ed periods: explain the gap between the model's
         position and the measurement, and move the state to it, before the update runs.
 
-        Over the N = held + 1 periods since the last measurement the model ran with d̂ held,
-        so a gap e = x̂1 + T x̂2 − q is what an acceleration error a, constant over the span,
-        leaves: e = −a (N T)²/2. The observer takes a = −2 e/(N T)² as news about the
-        disturbance — d̂ (and its output filters) += a, x̂2 += a N T — and puts x̂1 on the
-        measurement, so the update starts with no innovation from the gap. Fed the gap
-        through the injection instead, the s-loop closes it within a few periods, and the
-        equivalent control reads the acceleration that takes as a disturbance: measured on
-        the Sec. 3.4 run without disturbance, 31 held cycles left a 0.2 mrad gap and a
-        −5 N·m τ̂_d spike on the encoder's return, which the CDI took for a collision."""
-        n_periods = self._predicted + 1
+        From the last measured step (x̂2 then the velocity over the period ahead) the model ran
+        N − 1 predicted periods with d̂ held; an acceleration error a, constant over them, left
+        x̂2 behind by −a j T after j of them and the position x̂1 + T x̂2 the update compares
+        with q by e = −a T² N (N − 1)/2 (Euler is exact for constant acceleration). The
+        observer reads a = −2 e/(N (N − 1) T²) as news about the disturbance — d̂ (and its
+        output filters) += a, x̂2 += a (N − 1) T — and puts x̂1 + T x̂2 on the measurement, so
+        the update starts with no innovation from the gap. Only the gap beyond
+        ``gap_band_rad`` is read (quantisation and the observer's own position error would
+        otherwise read as rad/s² — one count over two periods is 31 rad/s²); the rest is
+        absorbed into x̂1. Holds too short for the band (``RESYNC_MAX_BAND_ACCEL``) are left
+        to the update. Fed the whole gap through the injection instead, the s-loop closes
+        it within a few periods and the equivalent control reads the acceleration that takes as
+        a disturbance: measured on the Sec. 3.4 run without disturbance, 31 held cycles left a
+        0.2 mrad gap and a −5 N·m τ̂_d spike on the encoder's return, which the CDI took for a
+        collision. A joint whose sample is not this cycle's (``news`` False: once the hold
+        budget is spent the daemon feeds the newest, old sample from then on) has a gap that is
+        the distance travelled, not news: it is put on that sample at rest (x̂2 = 0, d̂
+        unchanged) — fed through the injection, it was a τ̂_d spike in the fault's flight
+        record. Without ``feedback`` d̂ is not in the model and the injection carries the
+        disturbance: nothing is changed there."""
+        n = self._predicted + 1
         self._predicted = 0
+        if not self.feedback:
+            return
         T = self.period_s
-        span = n_periods * T
+        gain = 2.0 / (n * (n - 1) * T * T)
+        lag = (n - 1) * T
         x1, x2 = self.x1_hat, self._x2
-        fb = 1.0 if self.feedback else 0.0
         for i, band in enumerate(self.gap_band):
+            if news is not None and not news[i]:
+                x2[i] = 0.0  # an old sample, fed from now on: the joint stands there
+                x1[i] = q[i]
+                continue
+            if gain * band > RESYNC_MAX_BAND_ACCEL:
+                continue  # too short a hold: the gap is mostly noise, the update's to handle
             gap = x1[i] + T * x2[i] - q[i]
-            news = gap - band if gap > band else (gap + band if gap < -band else 0.0)
-            a = -2.0 * news / (span * span)
-            x2[i] += a * span
+            beyond = gap - band if gap > band else (gap + band if gap < -band else 0.0)
+            a = -gain * beyond
+            x2[i] += a * lag
             x1[i] = q[i] - T * x2[i]  # x̂1 + T x̂2 on the measurement
-            if fb:  # without the feedback d̂ is not in the model's acceleration: leave it
-                self.d_hat[i] += a
-                self.d_fast[i] += a
-                self.d_out[i] += a
+            self.d_hat[i] += a
+            self.d_fast[i] += a
+            self.d_out[i] += a
         self._qp = list(x1)  # the corrected x̂1 is the previous period's 'measurement': e1 = 0
         self._q_prev[:] = x1
         self.dq_hat[:] = x2

@@ -32,7 +32,9 @@ class VelocitySource(Protocol):
 
     dq_hat: np.ndarray
 
-    def update(self, q: np.ndarray, tau_applied: np.ndarray) -> object: ...
+    def update(
+        self, q: np.ndarray, tau_applied: np.ndarray, news: np.ndarray | None = None
+    ) -> object: ...
     def predict(self, tau_applied: np.ndarray) -> np.ndarray: ...
 
 
@@ -74,9 +76,12 @@ class MomentumObserver:
         if self.friction is not None:
             self._beta -= self.friction.torque(dq, out=self._f)
 
-    def update(self, q: FloatArray, tau_applied: FloatArray) -> None:
-        """One period: the velocity source first, then r (allocation-free)."""
-        self.velocity.update(q, tau_applied)
+    def update(
+        self, q: FloatArray, tau_applied: FloatArray, news: np.ndarray | None = None
+    ) -> None:
+        """One period: the velocity source first (told ``news``, the estimators' protocol),
+        then r (allocation-free)."""
+        self.velocity.update(q, tau_applied, news)
         self._momentum_terms(q, self.velocity.dq_hat)
         if not self._started:
             self._started = True

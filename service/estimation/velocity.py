@@ -34,7 +34,14 @@ class FilteredDifference:
         self.dq_hat[:] = 0.0
         self._started = True
 
-    def update(self, q: np.ndarray, tau_applied: np.ndarray | None = None) -> np.ndarray:
+    def update(
+        self,
+        q: np.ndarray,
+        tau_applied: np.ndarray | None = None,
+        news: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """One period (``tau_applied`` and ``news`` unused: a difference has no model and
+        reads every sample as it comes)."""
         if not self._started:
             self.reset(q)
             return self.dq_hat

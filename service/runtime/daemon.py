@@ -249,7 +249,8 @@ class Daemon:
             or self.mode is Mode.FAULT
             or int(link.missing_streak.max()) > self._hold_cycles
         ):
-            estimator.update(q_held, tau_applied)
+            # a joint without this cycle's TPDO gives its newest, old sample: not news
+            estimator.update(q_held, tau_applied, link.fresh)
             return q_held
         predicted = estimator.predict(tau_applied)
         np.copyto(self._q_used, q_held)
