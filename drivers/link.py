@@ -127,10 +127,7 @@ class DriveLink:
         self.period_s = config.period_s
         dcf = config.resolve(config.drives.dcf)
         self.node_ids = [j.node_id for j in config.joints]
-        self.scaling = [
-            JointScaling(j.counts_per_rev, j.gear_ratio, j.rated_torque_nm, j.sign, j.offset_rad)
-            for j in config.joints
-        ]
+        self.scaling = [JointScaling.of(j) for j in config.joints]
         self.ods = [load_od(j.node_id, dcf) for j in config.joints]
         self.rpdo: list[PdoLayout] = [
             cst_rpdo_layout(od, j.node_id) for od, j in zip(self.ods, config.joints, strict=True)

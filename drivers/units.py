@@ -10,9 +10,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Final
+from typing import TYPE_CHECKING, Final
 
 from safehrc.errors import ConfigError, DriveError
+
+if TYPE_CHECKING:
+    from safehrc.config import JointConfig
 
 INT16_MIN: Final = -0x8000
 INT16_MAX: Final = 0x7FFF
@@ -65,6 +68,12 @@ class JointScaling:
     _counts_per_rad: float = field(init=False, repr=False, compare=False, default=0.0)
     _nm_per_permille: float = field(init=False, repr=False, compare=False, default=0.0)
     _permille_per_nm: float = field(init=False, repr=False, compare=False, default=0.0)
+
+    @classmethod
+    def of(cls, joint: JointConfig) -> JointScaling:
+        """The scaling a joint of the config declares."""
+        return cls(joint.counts_per_rev, joint.gear_ratio, joint.rated_torque_nm, joint.sign,
+                   joint.offset_rad)  # fmt: skip
 
     @property
     def resolution_rad(self) -> float:

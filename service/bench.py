@@ -389,12 +389,12 @@ def _print_table(f: dict[str, Any]) -> None:
 # --------------------------------------------------------------------------------- soak
 SOAK_RSS_GROWTH_KB = 1024
 SOAK_OVERRUN_RATIO = 1.2
-SOAK_HOLD_CYCLES = 200
-"""The soak's TPDO hold budget (``bench telemetry``'s too): over an hour on a shared machine the
-plant process has stalled for 51 cycles (2026-12-15 12:20, beyond the 50 of ``bench loop``),
-and the rest of that soak measured a latched FAULT. The soak measures the daemon's drift,
-memory and deadlines; the cycles its drives ran on the observer's prediction are counted and
-reported (``tpdo_missing``); a fault still shows as the final mode."""
+LONG_HOLD_CYCLES = 200
+"""The TPDO hold budget of the long realtime runs (``bench soak``, ``bench telemetry``): over an
+hour on a shared machine the plant process has stalled for 51 cycles (2026-12-15 12:20, beyond
+the 50 of ``bench loop``), and the rest of that soak measured a latched FAULT. These runs
+measure the daemon's drift, memory and deadlines; the cycles its drives gave no current TPDO
+are counted and reported (``tpdo_missing``); a fault still shows as the final mode."""
 
 
 def bench_soak(
@@ -415,7 +415,7 @@ def bench_soak(
     if bare_s <= 0:  # before the soak, not after it
         raise BenchError(f"the bare loop needs a positive duration, got {bare_s:g} s")
     figures: dict[str, Any] = {"machine": machine_info(), "seconds": seconds}
-    supervisor = bench_supervisor(config, hold_cycles=SOAK_HOLD_CYCLES)
+    supervisor = bench_supervisor(config, hold_cycles=LONG_HOLD_CYCLES)
     bench_config = dataclasses.replace(config, supervisor=supervisor)
     with tempfile.TemporaryDirectory(prefix="safehrc-soak-") as tmp:
         summary = two_process_run(bench_config, seconds, Path(tmp), log)
@@ -447,7 +447,8 @@ def bench_soak(
             "compute_us": loop["compute_us"],
             "cycle_end_us": loop["cycle_end_us"],
             "tpdo_hold_cycles": bench_config.supervisor.tpdo_hold_cycles,
-            # cycles a drive's joint ran on the observer's prediction (no current TPDO)
+            # per drive, cycles without a current TPDO: on the observer's prediction within the
+            # budget, in FAULT beyond it
             "tpdo_missing": {d["name"]: d["tpdo_missing"] for d in summary["drives"]},
             "faults": summary.get("faults", []),
             "mode": summary["mode"],

@@ -388,13 +388,13 @@ def _soak_rows(f: dict[str, Any]) -> list[Row]:
         ),
         Row(
             "soak",
-            "final mode; faults; cycles a drive ran on the observer's prediction (no current "
-            "TPDO; hold budget)",
+            "final mode; faults; cycles without a current TPDO, the most of any drive (on the "
+            "observer's prediction up to the hold budget)",
             "—",
             "—",
             f"{f.get('mode', '—')}; "
             + (", ".join(f"{x['fault']} at {fmt(x['t_s'])} s" for x in faults) or "none")
-            + f"; {fmt(sum(held.values())) if held else '—'}"
+            + f"; {fmt(max(held.values())) if held else '—'}"
             + f" (budget {fmt(f.get('tpdo_hold_cycles'))})",
         ),
     ]

@@ -47,6 +47,7 @@ import numpy as np
 
 from safehrc.bench import (
     BENCH_SCENARIO,
+    LONG_HOLD_CYCLES,
     MULTICAST_GROUP,
     BenchError,
     _wait_for_line,
@@ -60,7 +61,7 @@ from safehrc.runtime.stats import Histogram
 
 SUBSCRIBER_PORT = 7447  # inside the private namespace: nothing else listens there
 SLOW_MS = 50.0
-HOLD_CYCLES = 200
+HOLD_CYCLES = LONG_HOLD_CYCLES
 """``supervisor.tpdo_hold_cycles`` of the benchmark runs (see ``_run_config``)."""
 BLOCKS = 2
 """A B B A blocks of telemetry off / slow subscriber runs (``seconds``/2 each)."""

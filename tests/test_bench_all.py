@@ -146,9 +146,10 @@ def test_bench_table_cli_without_json_is_a_usage_error(tmp_path: Path) -> None:
     assert len(proc.stderr.strip().splitlines()) == 1
 
 
-def test_the_soak_row_counts_the_cycles_its_drives_ran_on_the_prediction() -> None:
-    """A soak that ends NOMINAL says how long its joints ran without a current TPDO (and under
-    which hold budget); a soak JSON from before that was recorded shows —, not 0."""
+def test_the_soak_row_counts_the_cycles_without_a_current_tpdo() -> None:
+    """A soak that ends NOMINAL says how long its joints ran without a current TPDO (the most
+    of any drive, and under which hold budget); a soak JSON from before that was recorded
+    shows —, not 0."""
     soak = {
         "seconds": 600.0,
         "mode": "NOMINAL",
@@ -157,7 +158,7 @@ def test_the_soak_row_counts_the_cycles_its_drives_ran_on_the_prediction() -> No
         "tpdo_missing": {"j1": 40, "j2": 40, "j3": 41},
     }
     row = next(r for r in bench_all._soak_rows(soak) if r.what.startswith("final mode"))
-    assert row.ours == "NOMINAL; none; 121 (budget 200)"
+    assert row.ours == "NOMINAL; none; 41 (budget 200)"  # the most of any drive
     del soak["tpdo_missing"]
     row = next(r for r in bench_all._soak_rows(soak) if r.what.startswith("final mode"))
     assert row.ours == "NOMINAL; none; — (budget 200)"

@@ -29,6 +29,20 @@ def _run(*faults: FaultSpec, config=CONFIG, **kwargs) -> SimResult:
     )
 
 
+def _hold_budget(cycles: int):
+    """The shipped config with a TPDO hold budget of ``cycles``."""
+    return dataclasses.replace(
+        CONFIG, supervisor=dataclasses.replace(CONFIG.supervisor, tpdo_hold_cycles=cycles)
+    )
+
+
+def _all_drop(cycles: int) -> list[FaultSpec]:
+    """Every drive's TPDOs lost for ``cycles`` cycles from 1.0 s."""
+    return [
+        FaultSpec(kind="drop_tpdo", node=n, start_s=1.0, duration_s=cycles * T) for n in (1, 2, 3)
+    ]
+
+
 def _only_fault(result: SimResult, kind: str) -> dict:
     faults = result.metrics["faults"]
     assert [f["fault"] for f in faults] == [kind], faults
@@ -158,9 +172,7 @@ def test_tpdo_loss_is_held_within_budget_then_faults(cycles):
     encoder's resolution of the true q for 5 cycles, within 1 mrad for 50 — the encoder's
     return makes no τ̂_d spike, and the fault comes at budget + 1 cycles."""
     hold = 50
-    config = dataclasses.replace(
-        CONFIG, supervisor=dataclasses.replace(CONFIG.supervisor, tpdo_hold_cycles=hold)
-    )
+    config = _hold_budget(hold)
     duration = None if cycles is None else cycles * T
     faults = [
         FaultSpec(kind="drop_tpdo", node=n, start_s=1.0, duration_s=duration) for n in (1, 2, 3)
@@ -197,16 +209,24 @@ def test_tpdo_loss_is_held_within_budget_then_faults(cycles):
     assert np.abs(tau_hat[tel["t"] >= fault["t_s"]]).max() <= peak_free
 
 
-def _hold_budget(cycles: int):
-    return dataclasses.replace(
-        CONFIG, supervisor=dataclasses.replace(CONFIG.supervisor, tpdo_hold_cycles=cycles)
-    )
-
-
-def _all_drop(cycles: int) -> list[FaultSpec]:
-    return [
-        FaultSpec(kind="drop_tpdo", node=n, start_s=1.0, duration_s=cycles * T) for n in (1, 2, 3)
-    ]
+@pytest.mark.parametrize("nodes", [(1, 2, 3), (1,)])
+def test_readings_that_come_back_in_fault_are_not_read_as_motion(nodes):
+    """TPDOs lost for 80 cycles under a 50-cycle budget: ``tpdo_timeout`` at the 51st, and
+    in FAULT the readings come back while the arm coasts. The observer put the silent joints
+    on their newest sample at rest and starts them again as at boot on the readings' return
+    (q̂̇ from the first difference, one count = 0.03 rad/s off): |τ̂_d| in FAULT stays within
+    free motion's peak until the return and within 2.5 N·m after it (2.1 with every drive
+    back at once, 0.5 with one); fed through the injection, 1419 and 886 N·m."""
+    faults = [FaultSpec(kind="drop_tpdo", node=n, start_s=1.0, duration_s=80 * T) for n in nodes]
+    result = _run(*faults, config=_hold_budget(50))
+    fault = _only_fault(result, "tpdo_timeout")
+    tel = result.telemetry
+    k0 = int(np.flatnonzero(tel["fresh_mask"] != 0b111)[0])
+    assert np.all(tel["fresh_mask"][k0 + 80 :] == 0b111)  # back, in FAULT
+    tau_hat, t = tel["tau_ext_hat"], tel["t"]
+    peak_free = np.abs(tau_hat[k0 - 500 : k0]).max()
+    assert np.abs(tau_hat[(t >= fault["t_s"]) & (t < t[k0 + 80])]).max() <= peak_free
+    assert np.abs(tau_hat[t >= t[k0 + 80]]).max() < 2.5
 
 
 @pytest.mark.parametrize("cycles", [15, 31, 45])
@@ -259,11 +279,12 @@ def test_a_collision_during_a_tpdo_loss_is_seen_on_the_encoders_return():
     [("momentum", "filtered_difference"), ("momentum", "ismo"), ("finite_difference", None)],
 )
 def test_every_observer_kind_predicts_through_a_tpdo_loss(kind, velocity):
-    """The baseline observers hold a 5-cycle TPDO loss of two joints as the ISMO does (the
-    test above): each ``predict``s the held joints within the encoder's resolution; the
-    momentum observer (its q̇ from a filtered difference or from an ISMO, which re-reads the
-    gap on the return) holds its residual and shows no spike on the encoders' return (the
-    filtered difference estimates no τ̂_d)."""
+    """The baseline observers hold a 5-cycle TPDO loss of two joints as the ISMO does
+    (``test_tpdo_loss_is_held_within_budget_then_faults``): each ``predict``s the held joints
+    within the encoder's resolution; the momentum observer (its q̇ from a filtered difference
+    or from an ISMO — whose gap reading starts at 6 held cycles, so not here) holds its
+    residual and shows no spike on the encoders' return (the filtered difference estimates no
+    τ̂_d)."""
     observer = dataclasses.replace(CONFIG.observer, kind=kind)
     if velocity is not None:
         observer = dataclasses.replace(
@@ -273,9 +294,7 @@ def test_every_observer_kind_predicts_through_a_tpdo_loss(kind, velocity):
         CONFIG, observer=observer, cdi=dataclasses.replace(CONFIG.cdi, enabled=False)
     )
     faults = [FaultSpec(kind="drop_tpdo", node=n, start_s=1.0, duration_s=5 * T) for n in (1, 2)]
-    config = dataclasses.replace(
-        config, supervisor=dataclasses.replace(config.supervisor, tpdo_hold_cycles=10)
-    )
+    config = dataclasses.replace(config, supervisor=_hold_budget(10).supervisor)
     result = _run(*faults, config=config)
     assert result.metrics["faults"] == []
     tel, truth = result.telemetry, result.truth

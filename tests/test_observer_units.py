@@ -277,6 +277,12 @@ def _observer_on_a_ramp(d_true: float, band: float) -> tuple[IntegralSlidingMode
     return obs, k + 1
 
 
+def _held(obs: IntegralSlidingModeObserver, periods: int) -> None:
+    """``periods`` periods on the model alone (no encoders, τ = 0)."""
+    for _ in range(periods):
+        obs.predict(np.zeros(1))
+
+
 def _ramp(d: float, k: int) -> float:
     t = k * T
     return 0.1 + 0.5 * t + 0.5 * d * t * t
@@ -291,10 +297,8 @@ def test_the_gap_after_held_encoders_is_read_as_the_acceleration_error(held):
     feeding the gap through the injection (which made a τ̂_d spike of tens of times the
     error)."""
     obs, k = _observer_on_a_ramp(d_true=1.0, band=0.0)
-    for name in ("d_hat", "d_fast", "d_out"):
-        getattr(obs, name)[0] = 1.5
-    for _ in range(held):
-        obs.predict(np.zeros(1))
+    obs.d_hat[0] = obs.d_fast[0] = obs.d_out[0] = 1.5
+    _held(obs, held)
     k += held
     q_back = _ramp(1.0, k)
     n = held + 1
@@ -315,8 +319,7 @@ def test_after_held_encoders_the_update_goes_on_from_the_truth():
     Fed the gap through the injection (the observer before this), d̂ swung by rad/s²."""
     obs, k = _observer_on_a_ramp(d_true=1.0, band=0.0)
     obs.d_hat[0] = obs.d_fast[0] = obs.d_out[0] = 1.5
-    for _ in range(30):
-        obs.predict(np.zeros(1))
+    _held(obs, 30)
     k += 30
     swing = 0.0
     for j in range(100):
@@ -326,17 +329,10 @@ def test_after_held_encoders_the_update_goes_on_from_the_truth():
     assert obs.x1_hat[0] == pytest.approx(_ramp(1.0, k + 99), abs=1e-9)
 
 
-def _held(obs: IntegralSlidingModeObserver, periods: int) -> None:
-    for _ in range(periods):
-        obs.predict(np.zeros(1))
-
-
 def test_a_gap_within_the_encoders_noise_band_is_not_read_as_news():
     """A gap smaller than the band (quantisation) moves x̂1 onto the measurement and leaves d̂;
     one count beyond it is read as 2 count/(N (N − 1) T²). A hold too short for the band (its
-    width would stand for more than ``RESYNC_MAX_BAND_ACCEL``) is left to the update as is. A
-    joint whose sample is not news (the daemon's old sample past the hold budget) is put on
-    it at rest, d̂ unchanged."""
+    width would stand for more than ``RESYNC_MAX_BAND_ACCEL``) is left to the update as is."""
     count = 2 * math.pi / (2000 * 100)
     band = 2 * count
     obs, k = _observer_on_a_ramp(d_true=0.0, band=band)
@@ -351,19 +347,36 @@ def test_a_gap_within_the_encoders_noise_band_is_not_read_as_news():
     obs._resynchronise([_ramp(0.0, k + 10) + 3 * count], None)  # one count beyond the band
     assert obs.d_hat[0] == pytest.approx(2 * count / (11 * 10 * T * T), rel=1e-6)  # ahead: a > 0
 
-    held = next(h for h in range(1, 50) if 2 * band / ((h + 1) * h * T * T) <= 4.0)
-    assert held == 6 and RESYNC_MAX_BAND_ACCEL == 4.0  # the shipped encoders: from 6 on
-    obs, k = _observer_on_a_ramp(d_true=0.0, band=band)
-    _held(obs, held - 1)
-    before = (obs.x1_hat[0], obs._x2[0], obs.d_hat[0])
-    obs._resynchronise([_ramp(0.0, k + held - 1) + 5 * count], None)
-    assert (obs.x1_hat[0], obs._x2[0], obs.d_hat[0]) == before
-    assert obs._predicted == 0
+    held = next(
+        h for h in range(1, 50) if 2 * band / ((h + 1) * h * T * T) <= RESYNC_MAX_BAND_ACCEL
+    )
+    assert held == 6  # planar3's encoders: read from 6 held periods on, not after 5
+    for periods, read in ((held - 1, False), (held, True)):
+        obs, k = _observer_on_a_ramp(d_true=0.0, band=band)
+        _held(obs, periods)
+        before = (obs.x1_hat[0], obs._x2[0], obs.d_hat[0])
+        obs._resynchronise([_ramp(0.0, k + periods) + 5 * count], None)
+        assert ((obs.x1_hat[0], obs._x2[0], obs.d_hat[0]) != before) is read
+        assert obs._predicted == 0
 
-    obs, k = _observer_on_a_ramp(d_true=0.0, band=band)
+
+def test_old_samples_and_the_readings_return_are_not_read_as_motion():
+    """Past the hold budget the daemon feeds a joint's newest, old sample (``news`` False):
+    the observer puts the joint on it at rest instead of reading a constant q as a sudden
+    stop. When readings come back — the arm moved on at 0.5 rad/s unseen — the joint starts
+    again as at boot: on the first reading, q̂̇ from the first difference. d̂ stays where it
+    was throughout (fed through the injection, the stop alone read as hundreds of rad/s²)."""
+    obs, k = _observer_on_a_ramp(d_true=0.0, band=2 * 2 * math.pi / (2000 * 100))
     _held(obs, 3)
-    d_before = obs.d_hat[0]
-    old = _ramp(0.0, k - 1)  # the newest sample, from before the hold
-    obs._resynchronise([old], np.array([False]))
-    assert (obs.x1_hat[0], obs._x2[0], obs.d_hat[0]) == (old, 0.0, d_before)  # at rest there
+    old = np.array([_ramp(0.0, k - 1)])  # the newest sample, from before the hold
+    for _ in range(20):
+        obs.update(old, np.zeros(1), np.array([False]))
+        assert abs(obs.d_hat[0]) < 1e-6 and abs(obs.dq_hat[0]) < 1e-6
     assert obs._predicted == 0
+    k += 3 + 20
+    for j in range(40):
+        obs.update(np.array([_ramp(0.0, k + j)]), np.zeros(1))
+        assert abs(obs.d_hat[0]) < 1e-6
+        if j >= 1:  # from the second reading on: the arm's velocity
+            assert obs.dq_hat[0] == pytest.approx(0.5, abs=1e-6)
+    assert obs.x1_hat[0] == pytest.approx(_ramp(0.0, k + 39), abs=1e-9)

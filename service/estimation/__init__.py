@@ -57,9 +57,10 @@ x̂1, never read as an acceleration; only the rest is (the ISMO's ``_resynchroni
 def make_estimator(config: DaemonConfig, model: RobotModel) -> Estimator:
     """The estimator that ``observer.kind`` names, on the daemon's model (M̂, Ĉ, Ĝ), told
     the joints' encoder resolution."""
-    band = np.array(
-        [GAP_BAND_COUNTS * 2 * np.pi / (j.counts_per_rev * j.gear_ratio) for j in config.joints]
-    )
+    # one count = 2π/(counts_per_rev · gear_ratio), as drivers.units.JointScaling has it (the
+    # algorithms do not import the drivers)
+    count = [2 * np.pi / (j.counts_per_rev * j.gear_ratio) for j in config.joints]
+    band = GAP_BAND_COUNTS * np.array(count)
     return make_observer(config.observer, model, config.period_s, band)
 
 

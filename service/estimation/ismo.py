@@ -116,16 +116,17 @@ from safehrc.models.base import FloatArray, RobotModel
 from safehrc.models.friction import FrictionModel
 
 IsmoGains = IsmoConfig
+"""The gains are the config section itself (``observer.ismo``, declared in safehrc.config)."""
 
 RESYNC_MAX_BAND_ACCEL = 4.0
 """[rad/s²] The gap after held encoders is read as news only when the noise band's width of it
 stands for at most this acceleration, 2 band/(N (N − 1) T²) (``_resynchronise``): with the
-shipped encoders (band = two counts, 63 µrad) from 6 held periods on. Over shorter holds the gap
-is mostly quantisation, and reading it amplifies that: 1–3-cycle losses every 37 ms (Sec. 3.4
-without disturbance) raised τ̂_d's RMS by 30 % (joint 1: 0.097 → 0.127 N·m); left to the
-update they cost nothing measurable. Measured crossover: a 5-cycle loss peaks at 0.26 N·m
+planar3 arm's encoders (band = two counts of 2000 × 1:100, 63 µrad) from 6 held periods on,
+with finer ones sooner (1:160: from 4). Over shorter holds the gap is mostly quantisation, and
+reading it amplifies that: 1–3-cycle losses every 37 ms (Sec. 3.4 without disturbance) raised
+τ̂_d's RMS by 30 % (joint 1: 0.097 → 0.127 N·m); left to the update they cost nothing
+measurable. Measured crossover: a 5-cycle loss peaks at 0.26 N·m
 through the update and 0.33 read; an 8-cycle loss 0.42 through the update and 0.22 read."""
-"""The gains are the config section itself (``observer.ismo``, declared in safehrc.config)."""
 
 
 def thesis_gains(**changes: object) -> IsmoConfig:
@@ -223,11 +224,14 @@ def stability_radius(
 
 
 class IntegralSlidingModeObserver:
-    """Pure step ``update(q, tau_applied)`` → ``dq_hat`` = x̂2 [rad/s], ``tau_ext_hat`` =
-    τ̂_d [N·m] (n,) at the time of q; ``sliding_norm`` = ‖s‖ [rad] (module docstring).
+    """Pure step ``update(q, tau_applied, news=None)`` → ``dq_hat`` = x̂2 [rad/s],
+    ``tau_ext_hat`` = τ̂_d [N·m] (n,) at the time of q; ``sliding_norm`` = ‖s‖ [rad] (module
+    docstring); ``predict(tau_applied)`` for a period without encoders.
 
     ``model`` is the daemon's M̂, Ĉ, Ĝ (its workspace is used only inside ``update`` and
-    ``predict``); ``friction`` the optional F̂ (tanh-smoothed); ``period_s`` T [s]. The
+    ``predict``); ``friction`` the optional F̂ (tanh-smoothed); ``period_s`` T [s];
+    ``gap_band_rad`` (n,) [rad] the noise band of the gap the encoders' return leaves after
+    held periods (``_resynchronise``; None: the gap is never read, as in replays). The
     per-joint arithmetic runs on Python floats (a few hundred ns per joint, where every numpy
     call on a 3-vector costs ~0.4 µs); the model is called with the preallocated arrays.
     """
@@ -258,7 +262,8 @@ class IntegralSlidingModeObserver:
         self.smooth_gain = 1.0 - math.exp(-self.period_s / g.smooth_tau_s)
         trend = g.smooth_trend_tau_s
         self.trend_gain = 1.0 - math.exp(-self.period_s / trend) if trend > 0 else 0.0
-        band = np.zeros(n) if gap_band_rad is None else np.broadcast_to(gap_band_rad, (n,))
+        # no band given (replays, which never predict): the gap is never read, as before
+        band = np.full(n, np.inf) if gap_band_rad is None else np.broadcast_to(gap_band_rad, (n,))
         self.gap_band: list[float] = [float(b) for b in band]
         self.dq_hat = np.zeros(n)  # x̂2 (the controller's q̇)
         self.tau_ext_hat = np.zeros(n)
@@ -286,6 +291,8 @@ class IntegralSlidingModeObserver:
         self.sliding_norm = 0.0
         self._cycles = 0
         self._predicted = 0  # periods carried on the model alone since the last measurement
+        self._stale: set[int] = set()  # joints fed an old sample (``news`` False)
+        self._rejoining: set[int] = set()  # joints whose readings came back last cycle
 
     def _start(self, q: FloatArray) -> bool:
         """First samples: x̂1(0) = q(0) ('measured', then x̂2 from the first difference) or 0."""
@@ -311,14 +318,16 @@ class IntegralSlidingModeObserver:
     ) -> None:
         """Advance from the previous encoder time to this one, over which ``tau_applied``
         [N·m] acted; ``q`` [rad] this cycle's encoders (module docstring, in that order).
-        ``news`` (n,) bool: which joints' q is this cycle's reading (None: all); it matters
-        only after ``predict``-ed periods (``_resynchronise``)."""
+        ``news`` (n,) bool: which joints' q is this cycle's reading (None: all;
+        ``_track_news``, ``_resynchronise``)."""
         if self._cycles < 2 and self._start(q):
             return
         g = self.gains
         T = self.period_s
         rng = range(self.dof)
         ql = q.tolist()
+        if news is not None or self._stale or self._rejoining:
+            self._track_news(ql, news)
         if self._predicted:
             self._resynchronise(ql, news)
         qp, x1, x2, sigma = self._qp, self.x1_hat, self._x2, self.sigma
@@ -390,7 +399,8 @@ class IntegralSlidingModeObserver:
         """A period without this cycle's encoders: x̂ follows the model alone — x̂1 += T x̂2,
         x̂2 += T (M̂⁻¹(τ − Ĉ x̂2 − Ĝ − F̂) + d̂) — with no injection, σ and d̂ (so τ̂_d)
         held. Returns x̂1 [rad] (n,), the position the cycle uses for a held encoder; the next
-        ``update`` compares its measurement with it. (Fed a position extrapolated at constant
+        ``update`` compares its measurement with it, and reads a gap left by a long hold as an
+        acceleration error (``_resynchronise``). (Fed a position extrapolated at constant
         velocity instead, the injection reads the arm's acceleration as a disturbance: τ̂_d
         drifts, the feed-forward follows, and the return of the encoder is a τ̂_d spike —
         measured: 11.7 N·m after 12 held cycles.)"""
@@ -411,6 +421,32 @@ class IntegralSlidingModeObserver:
         self._predicted += 1
         return self._q_prev
 
+    def _track_news(self, q: list[float], news: np.ndarray | None) -> None:
+        """A joint whose sample stops being this cycle's reading is put on it at rest (x̂2 = 0;
+        d̂ and σ kept): the daemon feeds a joint's newest, old sample once its hold budget is
+        spent (and in FAULT), a constant q that the observer, moving at x̂2, would read as a
+        sudden stop — the `tpdo_timeout` fault's flight record ended on τ̂_d = 829 N·m. When
+        readings come back the arm has moved unseen over an unknown span, not an acceleration
+        to read either: the joint starts again as the observer starts (``_start``) — on the
+        first sample, then x̂2 from the first difference."""
+        x1, x2, qp = self.x1_hat, self._x2, self._qp
+        for i in range(self.dof):
+            fresh = news is None or bool(news[i])
+            if i in self._rejoining:  # the second reading: the velocity from the difference
+                self._rejoining.discard(i)
+                x2[i] = (q[i] - qp[i]) / self.period_s
+                x1[i] = qp[i]  # x̂1 + T x̂2 on this reading, e1 = 0
+            elif fresh == (i in self._stale):  # entering (not fresh) or leaving staleness
+                self._stale.symmetric_difference_update((i,))
+                if fresh:
+                    self._rejoining.add(i)
+                x1[i] = qp[i] = q[i]  # on the sample, e1 = 0
+                x2[i] = 0.0
+            else:
+                continue
+            self._q_prev[i] = x1[i]
+            self.dq_hat[i] = x2[i]
+
     def _resynchronise(self, q: list[float], news: np.ndarray | None) -> None:
         """The first encoders after ``predict``-ed periods: explain the gap between the model's
         position and the measurement, and move the state to it, before the update runs.
@@ -429,27 +465,21 @@ class IntegralSlidingModeObserver:
         it within a few periods and the equivalent control reads the acceleration that takes as
         a disturbance: measured on the Sec. 3.4 run without disturbance, 31 held cycles left a
         0.2 mrad gap and a −5 N·m τ̂_d spike on the encoder's return, which the CDI took for a
-        collision. A joint whose sample is not this cycle's (``news`` False: once the hold
-        budget is spent the daemon feeds the newest, old sample from then on) has a gap that is
-        the distance travelled, not news: it is put on that sample at rest (x̂2 = 0, d̂
-        unchanged) — fed through the injection, it was a τ̂_d spike in the fault's flight
-        record. Without ``feedback`` d̂ is not in the model and the injection carries the
-        disturbance: nothing is changed there."""
+        collision. A joint whose sample is not this cycle's (``news`` False) has a gap that is
+        the distance travelled, not news: ``_track_news`` has put it on its sample. Without
+        ``feedback`` d̂ is not in the model and the injection carries the disturbance: no gap
+        is read there."""
         n = self._predicted + 1
         self._predicted = 0
-        if not self.feedback:
-            return
         T = self.period_s
         gain = 2.0 / (n * (n - 1) * T * T)
         lag = (n - 1) * T
         x1, x2 = self.x1_hat, self._x2
         for i, band in enumerate(self.gap_band):
             if news is not None and not news[i]:
-                x2[i] = 0.0  # an old sample, fed from now on: the joint stands there
-                x1[i] = q[i]
-                continue
-            if gain * band > RESYNC_MAX_BAND_ACCEL:
-                continue  # too short a hold: the gap is mostly noise, the update's to handle
+                continue  # on its old sample (``_track_news``)
+            if not self.feedback or gain * band > RESYNC_MAX_BAND_ACCEL:
+                continue  # no d̂ in the model, or too short a hold (mostly noise): the update's
             gap = x1[i] + T * x2[i] - q[i]
             beyond = gap - band if gap > band else (gap + band if gap < -band else 0.0)
             a = -gain * beyond

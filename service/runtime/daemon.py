@@ -240,8 +240,9 @@ class Daemon:
         estimator = self.estimator
         self._estimated_cycles += 1
         link = self.link
+        everyone = bool(link.fresh.all())
         if (
-            link.fresh.all()
+            everyone
             or self._estimated_cycles <= 2  # an estimator starts on measurements
             # Beyond the budget (this cycle faults) and in FAULT the arm is quick-stopped:
             # the model carried on alone would drift without bound (τ = 0, d̂ held) and an
@@ -250,7 +251,7 @@ class Daemon:
             or int(link.missing_streak.max()) > self._hold_cycles
         ):
             # a joint without this cycle's TPDO gives its newest, old sample: not news
-            estimator.update(q_held, tau_applied, link.fresh)
+            estimator.update(q_held, tau_applied, None if everyone else link.fresh)
             return q_held
         predicted = estimator.predict(tau_applied)
         np.copyto(self._q_used, q_held)
