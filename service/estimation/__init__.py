@@ -71,7 +71,8 @@ def make_observer(
     gap_band_rad: np.ndarray | None = None,
 ) -> Estimator:
     """``make_estimator`` from the observer section alone (benchmarks replay with it);
-    ``gap_band_rad`` (n,) [rad] the noise band of the position gap after held encoders."""
+    ``gap_band_rad`` (n,) [rad] the noise band of the position gap after held encoders (None:
+    the gap is never read — replays hold no encoders)."""
     from safehrc.estimation.ismo import IntegralSlidingModeObserver
     from safehrc.estimation.momentum import MomentumObserver, VelocitySource
     from safehrc.estimation.velocity import FilteredDifference
