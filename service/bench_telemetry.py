@@ -61,8 +61,6 @@ from safehrc.runtime.stats import Histogram
 
 SUBSCRIBER_PORT = 7447  # inside the private namespace: nothing else listens there
 SLOW_MS = 50.0
-HOLD_CYCLES = LONG_HOLD_CYCLES
-"""``supervisor.tpdo_hold_cycles`` of the benchmark runs (see ``_run_config``)."""
 BLOCKS = 2
 """A B B A blocks of telemetry off / slow subscriber runs (``seconds``/2 each)."""
 
@@ -136,7 +134,7 @@ def _run_config(config: DaemonConfig, telemetry: bool) -> DaemonConfig:
     # Late TPDOs or an overrun burst on a loaded machine would fault the run (zero torque, no
     # controller), a false CDI stop would hold the arm: generous budgets and CDI decisions
     # that are recorded, not acted on, keep every run doing the same full work throughout.
-    supervisor = bench_supervisor(config, hold_cycles=HOLD_CYCLES)
+    supervisor = bench_supervisor(config, hold_cycles=LONG_HOLD_CYCLES)
     reaction = dataclasses.replace(config.reaction, collision="report", contact="report")
     return dataclasses.replace(
         config, bus=bus, joints=joints, telemetry=tel, supervisor=supervisor, reaction=reaction

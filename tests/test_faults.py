@@ -36,11 +36,9 @@ def _hold_budget(cycles: int):
     )
 
 
-def _all_drop(cycles: int) -> list[FaultSpec]:
-    """Every drive's TPDOs lost for ``cycles`` cycles from 1.0 s."""
-    return [
-        FaultSpec(kind="drop_tpdo", node=n, start_s=1.0, duration_s=cycles * T) for n in (1, 2, 3)
-    ]
+def _all_drop(cycles: int, nodes: tuple[int, ...] = (1, 2, 3)) -> list[FaultSpec]:
+    """The TPDOs of ``nodes`` (every drive) lost for ``cycles`` cycles from 1.0 s."""
+    return [FaultSpec(kind="drop_tpdo", node=n, start_s=1.0, duration_s=cycles * T) for n in nodes]
 
 
 def _only_fault(result: SimResult, kind: str) -> dict:
@@ -217,8 +215,7 @@ def test_readings_that_come_back_in_fault_are_not_read_as_motion(nodes):
     (q̂̇ from the first difference, one count = 0.03 rad/s off): |τ̂_d| in FAULT stays within
     free motion's peak until the return and within 2.5 N·m after it (2.1 with every drive
     back at once, 0.5 with one); fed through the injection, 1419 and 886 N·m."""
-    faults = [FaultSpec(kind="drop_tpdo", node=n, start_s=1.0, duration_s=80 * T) for n in nodes]
-    result = _run(*faults, config=_hold_budget(50))
+    result = _run(*_all_drop(80, nodes), config=_hold_budget(50))
     fault = _only_fault(result, "tpdo_timeout")
     tel = result.telemetry
     k0 = int(np.flatnonzero(tel["fresh_mask"] != 0b111)[0])

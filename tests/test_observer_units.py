@@ -304,7 +304,7 @@ def test_the_gap_after_held_encoders_is_read_as_the_acceleration_error(held):
     n = held + 1
     gap = obs.x1_hat[0] + T * obs._x2[0] - q_back
     assert gap == pytest.approx(0.5 * T * T * n * (n - 1) / 2, rel=1e-6)
-    obs._resynchronise([q_back], None)
+    obs._resynchronise([q_back])
     assert obs.d_hat[0] == pytest.approx(1.0, abs=1e-6)
     # x̂2 is the velocity over the period into the return (the update steps it on)
     assert obs._x2[0] == pytest.approx((q_back - _ramp(1.0, k - 1)) / T, abs=1e-9)
@@ -338,13 +338,13 @@ def test_a_gap_within_the_encoders_noise_band_is_not_read_as_news():
     obs, k = _observer_on_a_ramp(d_true=0.0, band=band)
     _held(obs, 10)
     q_back = _ramp(0.0, k + 10)
-    obs._resynchronise([q_back + count], None)
+    obs._resynchronise([q_back + count])
     assert obs.d_hat[0] == pytest.approx(0.0, abs=1e-9)
     assert obs.x1_hat[0] + T * obs._x2[0] == pytest.approx(q_back + count, abs=1e-12)
 
     obs, k = _observer_on_a_ramp(d_true=0.0, band=band)
     _held(obs, 10)
-    obs._resynchronise([_ramp(0.0, k + 10) + 3 * count], None)  # one count beyond the band
+    obs._resynchronise([_ramp(0.0, k + 10) + 3 * count])  # one count beyond the band
     assert obs.d_hat[0] == pytest.approx(2 * count / (11 * 10 * T * T), rel=1e-6)  # ahead: a > 0
 
     held = next(
@@ -355,7 +355,7 @@ def test_a_gap_within_the_encoders_noise_band_is_not_read_as_news():
         obs, k = _observer_on_a_ramp(d_true=0.0, band=band)
         _held(obs, periods)
         before = (obs.x1_hat[0], obs._x2[0], obs.d_hat[0])
-        obs._resynchronise([_ramp(0.0, k + periods) + 5 * count], None)
+        obs._resynchronise([_ramp(0.0, k + periods) + 5 * count])
         assert ((obs.x1_hat[0], obs._x2[0], obs.d_hat[0]) != before) is read
         assert obs._predicted == 0
 

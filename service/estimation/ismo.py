@@ -329,7 +329,7 @@ class IntegralSlidingModeObserver:
         if news is not None or self._stale or self._rejoining:
             self._track_news(ql, news)
         if self._predicted:
-            self._resynchronise(ql, news)
+            self._resynchronise(ql)
         qp, x1, x2, sigma = self._qp, self.x1_hat, self._x2, self.sigma
         e1 = [x1[i] - qp[i] for i in rng]
         ce = g.alpha_s / (math.hypot(*e1) + g.delta_e)
@@ -447,7 +447,7 @@ class IntegralSlidingModeObserver:
             self._q_prev[i] = x1[i]
             self.dq_hat[i] = x2[i]
 
-    def _resynchronise(self, q: list[float], news: np.ndarray | None) -> None:
+    def _resynchronise(self, q: list[float]) -> None:
         """The first encoders after ``predict``-ed periods: explain the gap between the model's
         position and the measurement, and move the state to it, before the update runs.
 
@@ -466,7 +466,8 @@ class IntegralSlidingModeObserver:
         a disturbance: measured on the Sec. 3.4 run without disturbance, 31 held cycles left a
         0.2 mrad gap and a −5 N·m τ̂_d spike on the encoder's return, which the CDI took for a
         collision. A joint whose sample is not this cycle's (``news`` False) has a gap that is
-        the distance travelled, not news: ``_track_news`` has put it on its sample. Without
+        the distance travelled, not news: ``_track_news`` has already put it on its sample at
+        rest, where the gap is zero and nothing is read. Without
         ``feedback`` d̂ is not in the model and the injection carries the disturbance: no gap
         is read there."""
         n = self._predicted + 1
@@ -476,8 +477,6 @@ class IntegralSlidingModeObserver:
         lag = (n - 1) * T
         x1, x2 = self.x1_hat, self._x2
         for i, band in enumerate(self.gap_band):
-            if news is not None and not news[i]:
-                continue  # on its old sample (``_track_news``)
             if not self.feedback or gain * band > RESYNC_MAX_BAND_ACCEL:
                 continue  # no d̂ in the model, or too short a hold (mostly noise): the update's
             gap = x1[i] + T * x2[i] - q[i]
