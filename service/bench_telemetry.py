@@ -1,8 +1,8 @@
 """``safehrc bench telemetry``: what Zenoh telemetry costs the cycle and what arrives, one run.
 
-1. The tap alone: ``TelemetryTap.on_cycle`` + ``hand_off`` (ring copy, empty inbox check,
-   the thread's wake-up write every 10th cycle) timed in a tight loop with the planar arm's
-   arrays — the cycle's telemetry cost [µs].
+1. The tap alone: ``TelemetryTap.on_cycle`` + ``hand_off`` (CDI change check, empty inbox
+   check, the thread's wake-up write every 10th cycle) timed in a tight loop — the cycle's
+   own telemetry work [µs]; the samples the thread reads from the flight recorder.
 2. Realtime runs as ``bench loop`` does them (``safehrc plant`` + ``safehrc run`` over
    udp_multicast in a private network namespace, DESIGN.md Transports 2), the Zenoh traffic on
    that namespace's loopback only:
@@ -39,6 +39,7 @@ import sys
 import tempfile
 import threading
 import time
+import types
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -65,62 +66,36 @@ BLOCKS = 2
 """A B B A blocks of telemetry off / slow subscriber runs (``seconds``/2 each)."""
 
 
-def tap_cost(dof: int, cycles: int = 200_000) -> dict[str, float]:
-    """``TelemetryTap.on_cycle`` + ``hand_off`` [µs] over ``cycles`` calls (ring copy, the
-    wake-up write every 10th, empty inbox): all the tap does in the cycle's thread."""
+def tap_cost(cycles: int = 200_000) -> dict[str, float]:
+    """``TelemetryTap.on_cycle`` + ``hand_off`` [µs] over ``cycles`` calls (the CDI change
+    check, the wake-up write every 10th, empty inbox): all the tap does in the cycle's thread.
+    The sample itself is the flight recorder's, which the cycle writes with telemetry off too."""
     from collections import deque
 
-    from safehrc.runtime.daemon import Mode
+    from safehrc.diagnosis import FREE
     from safehrc.telemetry.publisher import TelemetryTap
-    from safehrc.telemetry.ring import SampleRing
 
-    ring = SampleRing(4096, dof)
-    tap = TelemetryTap(ring, deque(), wake_every=10)
+    tap = TelemetryTap(deque(), wake_every=10)
     wake_r, wake_w = os.pipe()  # the thread's wake-up pipe: written every 10th cycle
     os.set_blocking(wake_w, False)
     tap.wake_fd = wake_w
-    rng = np.random.default_rng(0)
-    q, dq, tau = (rng.standard_normal(dof) for _ in range(3))
-    stub: Any = _StubDaemon(rng.standard_normal(dof), rng.standard_normal(dof), Mode.NOMINAL)
+    # what the tap reads from a Daemon: t and the CDI's decision (the shipped config runs the
+    # CDI: its change check is part of the tap's cost)
+    cdi = types.SimpleNamespace(decision=FREE, confidence=1.0)
+    stub: Any = types.SimpleNamespace(t=0.0, cdi=cdi)
     hist = Histogram()
     clock = time.perf_counter_ns
     for k in range(cycles):
         stub.t = k * 1e-3
         t0 = clock()
-        tap.on_cycle(stub, q, dq, tau)
+        tap.on_cycle(stub)
         tap.hand_off()  # the wake-up write, every 10th cycle (before the cycle's sleep)
         hist.add((clock() - t0) / 1e3)
-        if ring.available() > 2048:  # a consumer keeps up, as the publisher does
-            ring.take(2048)
+        if k % 2048 == 2047:  # the thread drains its wake-ups
             os.read(wake_r, 65536)
     os.close(wake_r)
     os.close(wake_w)
     return hist.summary()
-
-
-@dataclasses.dataclass
-class _Estimator:
-    tau_ext_hat: np.ndarray
-
-
-@dataclasses.dataclass
-class _Diagnoser:
-    decision: int
-    confidence: float
-
-
-class _StubDaemon:
-    """What the tap reads from a Daemon: t, estimator.tau_ext_hat, q_r, mode and the CDI's
-    decision (the shipped config runs the CDI: its change check is part of the tap's cost)."""
-
-    def __init__(self, tau_ext_hat: np.ndarray, q_r: np.ndarray, mode: Any) -> None:
-        from safehrc.diagnosis import FREE
-
-        self.t = 0.0
-        self.estimator = _Estimator(tau_ext_hat)
-        self.q_r = q_r
-        self.mode = mode
-        self.cdi = _Diagnoser(FREE, 1.0)
 
 
 def _run_config(config: DaemonConfig, telemetry: bool) -> DaemonConfig:
@@ -239,7 +214,7 @@ def bench_telemetry(
         "slow_subscriber_ms_per_batch": SLOW_MS,
     }
     log("bench telemetry: the cycle's tap alone")
-    figures["tap_us"] = tap_cost(config.dof)
+    figures["tap_us"] = tap_cost()
     # fast: received/sent over a whole run; then off and slow in blocks A B B A, half a run
     # each, so that a change of background load during the benchmark weighs on both alike.
     plan: list[tuple[str, float, bool, str | None]] = [("fast", seconds, True, "fast")]

@@ -452,7 +452,11 @@ class TelemetryConfig:
     )
     batch: int = param(10, ge=1, le=1000, doc="state samples per Zenoh message")
     ring_capacity: int = param(
-        4096, ge=16, le=1 << 20, doc="samples the cycle→publisher ring holds (drop-oldest)"
+        4096,
+        ge=16,
+        le=1 << 20,
+        doc="samples the publisher may fall behind the cycle (drop-oldest): the flight "
+        "recorder, which it reads, holds at least this many",
     )
     thread_priority: int = param(
         1,

@@ -18,8 +18,9 @@ from safehrc.config import PROJECT_ROOT, load_config
 from safehrc.errors import ConfigError
 from safehrc.report import MODE_NAMES
 from safehrc.runtime.daemon import Mode
+from safehrc.runtime.recorder import CycleRecorder
 from safehrc.telemetry.auth import CommandVerifier, load_secret, sign_command
-from safehrc.telemetry.ring import SampleRing
+from safehrc.telemetry.ring import RecordReader
 from safehrc.telemetry.session import build_zenoh_config, key_prefix
 from safehrc.telemetry.wire import (
     HEADER,
@@ -118,55 +119,77 @@ def test_json_is_strict_and_keys_follow_the_design():
 
 
 # ------------------------------------------------------------------------------- ring
-def _push(ring: SampleRing, seq: int) -> None:
-    v = np.full(ring.dof, float(seq))
-    ring.push(float(seq), v, v + 1, v + 2, v + 3, v + 4, seq % 6)
+def _recorder(capacity: int, dof: int) -> CycleRecorder:
+    return CycleRecorder(capacity, dof, ring=True)
 
 
-def _records(ring: SampleRing, data: bytes) -> np.ndarray:
-    return np.frombuffer(data, dtype=ring.buf.dtype)
+def _push(rec: CycleRecorder, seq: int) -> None:
+    """One cycle's record as ``Daemon._record`` writes it (field by field, then commit)."""
+    v = np.full(rec.dof, float(seq))
+    row, data = rec.row(), rec.data
+    data["t"][row] = float(seq)
+    for k, name in enumerate(("q", "dq_hat", "tau_c", "tau_ext_hat", "q_r")):
+        data[name][row] = v + k
+    data["q_d"][row] = -v  # not on the wire
+    data["mode"][row] = seq % 6
+    rec.commit()
 
 
-def test_ring_hands_over_in_order_and_wraps():
-    ring = SampleRing(16, 3)
+def _records(ring: RecordReader, data: bytes) -> np.ndarray:
+    return np.frombuffer(data, dtype=ring.dtype)
+
+
+def test_reader_hands_over_in_order_and_wraps():
+    rec = _recorder(16, 3)
+    ring = RecordReader(rec)
     taken = []
     for seq in range(100):
-        _push(ring, seq)
+        _push(rec, seq)
         if seq % 7 == 6:
             first, count, data = ring.take(10)
             recs = _records(ring, data)
             assert len(recs) == count and first == len(taken)
             taken += recs["t"].tolist()
     first, count, data = ring.take(100)
-    taken += _records(ring, data)["t"].tolist()
+    recs = _records(ring, data)
+    taken += recs["t"].tolist()
     assert taken == [float(s) for s in range(100)] and ring.dropped == 0
+    np.testing.assert_array_equal(recs["tau_ext_hat"][:, 1], recs["t"] + 3)
+    np.testing.assert_array_equal(recs["mode"], recs["t"].astype(int) % 6)
 
 
-def test_ring_drops_oldest_and_counts():
-    ring = SampleRing(16, 2)
+def test_reader_drops_oldest_and_counts():
+    rec = _recorder(16, 2)
+    ring = RecordReader(rec)
     for seq in range(40):
-        _push(ring, seq)
+        _push(rec, seq)
     first, count, data = ring.take(100)
     # Full ring: the oldest slot is the one the cycle writes next, so it counts as dropped too.
     assert (first, count, ring.dropped) == (25, 15, 25)
     assert _records(ring, data)["t"].tolist() == [float(s) for s in range(25, 40)]
     assert ring.available() == 0 and ring.take(10)[1] == 0
     for seq in range(40, 50):
-        _push(ring, seq)
+        _push(rec, seq)
     first, count, data = ring.take(100)
     assert (first, count, ring.dropped) == (40, 10, 25)  # not full: nothing more lost
 
 
-def test_ring_under_a_racing_producer_never_hands_over_a_torn_sample():
+def test_reader_refuses_a_whole_run_record():
+    with pytest.raises(ValueError, match="ring recorder"):
+        RecordReader(CycleRecorder(16, 3))
+
+
+def test_reader_under_a_racing_producer_never_hands_over_a_torn_sample():
     """Producer and consumer threads with a tiny GIL switch interval: every sample taken is
-    whole (all its fields from one push), in order, and taken + dropped = written."""
-    ring = SampleRing(32, 3)
+    whole (all its fields from one cycle's record), in order, and taken + dropped = written."""
+    rec = _recorder(32, 3)
+    ring = RecordReader(rec)
     total = 60_000
     done = threading.Event()
 
     def produce() -> None:
         for seq in range(total):
-            _push(ring, seq)
+            _push(rec, seq)
         done.set()
 
     old = sys.getswitchinterval()
@@ -179,11 +202,11 @@ def test_ring_under_a_racing_producer_never_hands_over_a_torn_sample():
         while not (done.is_set() and ring.available() == 0):
             first, count, data = ring.take(8)
             recs = _records(ring, data)
-            for i, rec in enumerate(recs):
-                t = rec["t"]
+            for i, r in enumerate(recs):
+                t = r["t"]
                 assert t == first + i and t > last
-                assert np.all(rec["q"] == t) and np.all(rec["q_r"] == t + 4)
-                assert rec["mode"] == int(t) % 6
+                assert np.all(r["q"] == t) and np.all(r["q_r"] == t + 4)
+                assert r["mode"] == int(t) % 6
                 last = t
             taken += count
         producer.join()
@@ -401,7 +424,7 @@ def test_the_tap_notes_each_change_of_the_cdi_decision_by_name():
     from safehrc.diagnosis import COLLISION, CONTACT, FREE
     from safehrc.telemetry.publisher import TelemetryTap
 
-    tap = TelemetryTap(SampleRing(64, 3), deque(), wake_every=1000)
+    tap = TelemetryTap(deque(), wake_every=1000)
     cdi = SimpleNamespace(decision=FREE, confidence=1.0)
     zero = np.zeros(3)
     daemon = SimpleNamespace(
@@ -411,12 +434,12 @@ def test_the_tap_notes_each_change_of_the_cdi_decision_by_name():
         [(FREE, 1.0), (FREE, 1.0), (COLLISION, 0.9), (COLLISION, 0.95), (CONTACT, 0.7), (FREE, 1.0)]
     ):
         daemon.t, cdi.decision, cdi.confidence = k * 1e-3, decision, iota
-        tap.on_cycle(daemon, zero, zero, zero)
+        tap.on_cycle(daemon)
     noted = [(0.002, "collision", 0.9), (0.004, "contact", 0.7), (0.005, "free", 1.0)]
     assert list(tap.cdi) == noted
     assert tap.cdi_noted == 3
     daemon.cdi = None
-    tap.on_cycle(daemon, zero, zero, zero)
+    tap.on_cycle(daemon)
     assert tap.cdi_noted == 3
 
 
@@ -425,7 +448,7 @@ def test_bench_tap_cost_runs_the_real_tap_on_a_daemon_stub():
     once lacked the CDI decision and the benchmark died before its first run)."""
     from safehrc.bench_telemetry import tap_cost
 
-    cost = tap_cost(3, cycles=500)
+    cost = tap_cost(cycles=500)
     assert cost["count"] == 500
     assert 0.0 < cost["p50"] <= cost["p99"] <= cost["max"]
 
@@ -483,7 +506,7 @@ def test_tap_wakes_the_thread_in_hand_off_once_per_batch_never_in_the_record_sta
 
     from safehrc.telemetry.publisher import TelemetryTap
 
-    tap = TelemetryTap(SampleRing(64, 3), deque(), wake_every=4)
+    tap = TelemetryTap(deque(), wake_every=4)
     wake_r, wake_w = os.pipe()
     os.set_blocking(wake_r, False)
     tap.wake_fd = wake_w
@@ -501,7 +524,7 @@ def test_tap_wakes_the_thread_in_hand_off_once_per_batch_never_in_the_record_sta
     try:
         woken = []
         for _ in range(12):
-            tap.on_cycle(daemon, zero, zero, zero)
+            tap.on_cycle(daemon)
             assert pending() == 0  # nothing written in the record stage
             tap.hand_off()
             woken.append(pending())

@@ -71,7 +71,9 @@ def lockstep_daemon(config: DaemonConfig, sc: Scenario) -> Iterator[Daemon]:
         open_buses(cfg) as daemon_buses,
     ):
         plant = SimulatedPlant(cfg, sc, plant_buses, truth_capacity=cycles + 10)
-        daemon = Daemon(cfg, daemon_buses, LockstepClock(plant, None), record_capacity=cycles)
+        # a ring, as the service's flight recorder: the telemetry thread reads it
+        clock = LockstepClock(plant, None)
+        daemon = Daemon(cfg, daemon_buses, clock, record_capacity=cycles, ring=True)
         plant.boot()
         plant.start_background()
         try:

@@ -192,10 +192,12 @@ class Daemon:
         applied = self.link.applied_torque_nm()
         self.tau_prev[:] = applied
         self._tau_sent[self.link.cycle % 2] = applied  # overwrites τ_{k−2}, used just above
-        if self.mode is not Mode.STOPPING:
+        # A run's record (sim) ends with the run; the flight recorder (a ring) keeps the stop
+        # ramp too: telemetry publishes from it
+        if self.recorder.ring or self.mode is not Mode.STOPPING:
             self._record(q, dq_hat, applied, (t5 - t1) / 1e3)
         if self.telemetry is not None:  # telemetry off: this branch is its whole cost
-            self.telemetry.on_cycle(self, q, dq_hat, applied)
+            self.telemetry.on_cycle(self)
         t6 = time.perf_counter_ns()
         stage["read"].add((t1 - t0) / 1e3)
         stage["decode"].add((t2 - t1) / 1e3)

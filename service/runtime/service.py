@@ -87,9 +87,11 @@ def _run(
     )
     telemetry = telemetry_service(config, log=log)  # an insecure secret fails here, exit 2
     with open_buses(config) as buses, telemetry:
-        daemon = Daemon(
-            config, buses, clock, record_capacity=FLIGHT_RECORDER_CYCLES, ring=True, log=log
-        )
+        # the telemetry thread reads the flight recorder: it may fall ring_capacity behind
+        capacity = FLIGHT_RECORDER_CYCLES
+        if config.telemetry.enabled:
+            capacity = max(capacity, config.telemetry.ring_capacity)
+        daemon = Daemon(config, buses, clock, record_capacity=capacity, ring=True, log=log)
         telemetry.attach(daemon)
         telemetry.start()  # before realtime setup: its thread and Zenoh's stay SCHED_OTHER
         daemon.configure()

@@ -1,8 +1,10 @@
 """The telemetry service: the cycle's tap, and the thread that talks Zenoh (DESIGN.md, publish).
 
-* ``TelemetryTap.on_cycle`` runs in the cycle's record stage (``Daemon.telemetry``): it copies
-  the sample into the preallocated ring and executes at most one accepted operator command.
-  No lock, no wait, no allocation on the sample path.
+* ``TelemetryTap.on_cycle`` runs in the cycle's record stage (``Daemon.telemetry``): the
+  sample is already in the cycle's flight recorder, which the thread reads
+  (safehrc.telemetry.ring); the tap notes CDI changes, falls a wake-up due once per batch
+  and executes at most one accepted operator command. No lock, no wait, no copy, no
+  allocation on the sample path.
 * ``TelemetryService`` owns one thread, at a low SCHED_FIFO priority when permitted (see
   ``_scheduling``). Woken by the cycle once per batch (``TelemetryTap.hand_off``, right
   before the cycle sleeps), it publishes complete batches of
@@ -35,7 +37,7 @@ from safehrc.config import DaemonConfig
 from safehrc.diagnosis import CLASSES, FREE
 from safehrc.telemetry.auth import REASONS, CommandVerifier, Verdict, load_secret
 from safehrc.telemetry.commands import CommandInbox, PendingCommand, execute, task_state
-from safehrc.telemetry.ring import SampleRing
+from safehrc.telemetry.ring import RecordReader
 from safehrc.telemetry.session import daemon_zenoh_config, key_prefix
 from safehrc.telemetry.wire import (
     JSON_ENCODING,
@@ -62,8 +64,7 @@ FLUSH_S = 0.2
 class TelemetryTap:
     """What the cycle calls (``Daemon.telemetry``); see the module docstring."""
 
-    def __init__(self, ring: SampleRing, inbox: CommandInbox, *, wake_every: int = 10) -> None:
-        self.ring = ring
+    def __init__(self, inbox: CommandInbox, *, wake_every: int = 10) -> None:
         self.inbox = inbox
         self.cdi: deque[tuple[float, Any, float]] = deque(maxlen=256)
         self.cdi_noted = 0
@@ -74,16 +75,12 @@ class TelemetryTap:
         self._wake_due = False
         self._kappa = FREE  # the last κ* noted: a change is published on …/cdi
 
-    def on_cycle(
-        self, daemon: Daemon, q: np.ndarray, dq_hat: np.ndarray, tau_c: np.ndarray
-    ) -> None:
-        """Copy the sample (t, q, q̂̇, τ_c, τ̂_d, q_r, mode) into the ring; run one command.
+    def on_cycle(self, daemon: Daemon) -> None:
+        """Note a CDI change; run one command. The sample itself (t, q, q̂̇, τ_c, τ̂_d, q_r,
+        mode) the cycle has just recorded: the thread reads it from the flight recorder.
 
         Once per batch a wake-up of the telemetry thread falls due; ``hand_off`` sends it.
         """
-        self.ring.push(
-            daemon.t, q, dq_hat, tau_c, daemon.estimator.tau_ext_hat, daemon.q_r, daemon.mode
-        )
         cdi = daemon.cdi
         if cdi is not None and cdi.decision != self._kappa:
             self._kappa = cdi.decision
@@ -145,9 +142,10 @@ class TelemetryService:
         self.keys = Keys(self.prefix)
         self.batch = tel.batch
         self.timeout_s = tel.commands.timeout_s
-        self.ring = SampleRing(tel.ring_capacity, config.dof)
+        self.ring: RecordReader | None = None
+        """The daemon's flight recorder as wire records (``attach``)."""
         self.inbox: CommandInbox = deque()
-        self.tap = TelemetryTap(self.ring, self.inbox, wake_every=tel.batch)
+        self.tap = TelemetryTap(self.inbox, wake_every=tel.batch)
         secret = None
         if tel.commands.secret_file is not None:
             secret = load_secret(config.resolve(tel.commands.secret_file), config.source)
@@ -190,7 +188,10 @@ class TelemetryService:
 
     # ------------------------------------------------------------------ lifecycle
     def attach(self, daemon: Daemon) -> None:
-        """Hook the tap into the daemon's cycle (``Daemon.telemetry``)."""
+        """Hook the tap into the daemon's cycle (``Daemon.telemetry``) and read its flight
+        recorder (a ring, ``Daemon(..., ring=True)``; the service's holds at least
+        ``telemetry.ring_capacity`` cycles: how far the thread may fall behind)."""
+        self.ring = RecordReader(daemon.recorder)
         self.daemon = daemon
         daemon.telemetry = self.tap
 
@@ -237,8 +238,8 @@ class TelemetryService:
     def stats(self) -> dict[str, Any]:
         """Counters for status and summaries; ``samples`` = samples the cycle produced."""
         return {
-            "samples": self.ring.written,
-            "dropped": self.ring.dropped,
+            "samples": 0 if self.ring is None else self.ring.written,
+            "dropped": 0 if self.ring is None else self.ring.dropped,
             **self.counters,
             "cdi_dropped": max(
                 0, self.tap.cdi_noted - self.counters["cdi_published"] - len(self.tap.cdi)
@@ -365,6 +366,8 @@ class TelemetryService:
     # ------------------------------------------------------------------ publishing
     def _publish_state(self, final: bool) -> None:
         ring = self.ring
+        if ring is None:  # not attached to a daemon yet
+            return
         n = ring.dof
         while True:
             available = ring.available()
@@ -374,7 +377,7 @@ class TelemetryService:
             if count == 0:
                 continue
             if self._t0_unix_ns == 0:
-                last_t = float(np.frombuffer(records[-ring.buf.itemsize :], ring.buf.dtype)["t"][0])
+                last_t = float(np.frombuffer(records[-ring.dtype.itemsize :], ring.dtype)["t"][0])
                 self._t0_unix_ns = time.time_ns() - int(last_t * 1e9)
             publisher = self._entities.get("state")
             if publisher is None:

@@ -1,67 +1,50 @@
-"""The cycle → publisher hand-over: a preallocated single-producer/single-consumer ring.
+"""The cycle → publisher hand-over: the publisher reads the cycle's own flight recorder.
 
-The producer (the 1 kHz cycle) never waits and never allocates: it fills slot ``written % C`` in
-place and then publishes it with one attribute store, ``written += 1`` (atomic under CPython's
-GIL). When the consumer (the telemetry thread) falls behind by more than C samples the oldest
-are overwritten — drop-oldest — and the consumer counts them in ``dropped``: a sample that was
-being overwritten while the consumer copied it is detected after the copy (seqlock-style check
-on ``written``) and counted as dropped, never published torn. (A completely full ring
-therefore gives up its oldest sample too: its slot is the one the cycle writes next.)
+The cycle already copies every sample into its preallocated record (``CycleRecorder``, a ring
+in the service: ``Daemon._record``), so telemetry adds no second copy to the cycle: the
+publisher's thread gathers the wire records (``state_dtype``) out of the recorder's columns.
+The producer never waits: it fills row ``count % C`` in place and publishes it with one
+attribute store, ``count += 1`` (atomic under CPython's GIL). When the reader falls behind by
+more than C samples the oldest are overwritten — drop-oldest — and the reader counts them in
+``dropped``: a sample that was being overwritten while the reader copied it is detected after
+the copy (seqlock-style check on ``count``) and counted as dropped, never published torn. (A
+completely full ring therefore gives up its oldest sample too: its row is the one the cycle
+writes next.)
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from safehrc.telemetry.wire import state_dtype
+from safehrc.runtime.recorder import CycleRecorder
+from safehrc.telemetry.wire import STATE_FIELDS, state_dtype
+
+WIRE_COLUMNS = ("t", *STATE_FIELDS, "mode")
+"""Recorder columns of a wire record, in its order (the recorder uses the wire's names)."""
 
 
-class SampleRing:
-    """``capacity`` cycle samples of ``state_dtype(dof)`` (t, q, q̂̇, τ_c, τ̂_d, q_r, mode)."""
+class RecordReader:
+    """The publisher's side of a ring ``CycleRecorder``: its samples as packed wire records."""
 
-    def __init__(self, capacity: int, dof: int) -> None:
-        self.capacity = int(capacity)
-        self.dof = dof
-        self.buf = np.zeros(self.capacity, dtype=state_dtype(dof))
-        # Field views, made once: the producer's stores go straight into the records.
-        self._t = self.buf["t"]
-        self._q = self.buf["q"]
-        self._dq_hat = self.buf["dq_hat"]
-        self._tau_c = self.buf["tau_c"]
-        self._tau_ext_hat = self.buf["tau_ext_hat"]
-        self._q_r = self.buf["q_r"]
-        self._mode = self.buf["mode"]
-        self.written = 0
-        """Samples ever written (producer); slot of sample s is s % capacity."""
+    def __init__(self, recorder: CycleRecorder) -> None:
+        if not recorder.ring:  # a whole-run record rewrites its last row once full
+            raise ValueError("telemetry reads a ring recorder (Daemon(..., ring=True))")
+        self.recorder = recorder
+        self.capacity = recorder.capacity
+        self.dof = recorder.dof
+        self.dtype = state_dtype(recorder.dof)
+        self._out = np.zeros(self.capacity, dtype=self.dtype)
+        self._columns = [(name, recorder.data[name]) for name in WIRE_COLUMNS]
         self.read = 0
-        """Next sample the consumer takes."""
+        """Next sample the reader takes."""
         self.dropped = 0
-        """Samples overwritten before the consumer took them (consumer side)."""
+        """Samples overwritten before the reader took them."""
 
-    # ------------------------------------------------------------- producer (the cycle)
-    def push(
-        self,
-        t: float,
-        q: np.ndarray,
-        dq_hat: np.ndarray,
-        tau_c: np.ndarray,
-        tau_ext_hat: np.ndarray,
-        q_r: np.ndarray,
-        mode: int,
-    ) -> None:
-        """Copy one sample (t [s]; q, q_r [rad]; q̂̇ [rad/s]; τ_c, τ̂_d [N·m], each (n,))."""
-        seq = self.written
-        i = seq % self.capacity
-        self._t[i] = t
-        self._q[i] = q
-        self._dq_hat[i] = dq_hat
-        self._tau_c[i] = tau_c
-        self._tau_ext_hat[i] = tau_ext_hat
-        self._q_r[i] = q_r
-        self._mode[i] = mode
-        self.written = seq + 1  # publish the slot
+    @property
+    def written(self) -> int:
+        """Samples the cycle ever recorded; the row of sample s is s % capacity."""
+        return self.recorder.count
 
-    # ---------------------------------------------------------- consumer (the publisher)
     def available(self) -> int:
         """Unread samples (at most ``capacity``)."""
         return min(self.written - self.read, self.capacity)
@@ -69,7 +52,7 @@ class SampleRing:
     def take(self, limit: int) -> tuple[int, int, bytes]:
         """Up to ``limit`` of the oldest unread samples: (seq of the first, count, records).
 
-        ``records`` are the packed wire records (``state_dtype``), copied out of the ring.
+        ``records`` are packed wire records (``state_dtype``), copied out of the recorder.
         Samples lost to overwriting — before or during the copy — are skipped and added to
         ``dropped``.
         """
@@ -83,14 +66,19 @@ class SampleRing:
         if count <= 0:
             return start, 0, b""
         first = start % cap
+        out = self._out
         if first + count <= cap:
-            data = self.buf[first : first + count].tobytes()
+            for name, column in self._columns:
+                out[name][:count] = column[first : first + count]
         else:
-            data = self.buf[first:].tobytes() + self.buf[: first + count - cap].tobytes()
+            split = cap - first
+            for name, column in self._columns:
+                out[name][:split] = column[first:]
+                out[name][split:count] = column[: count - split]
         self.read = start + count
         # The producer may have started overwriting samples seq ≤ written_now − cap meanwhile.
         torn = min(count, self.written - cap + 1 - start)
         if torn > 0:
             self.dropped += torn
-            return start + torn, count - torn, data[torn * self.buf.itemsize :]
-        return start, count, data
+            return start + torn, count - torn, out[torn:count].tobytes()
+        return start, count, out[:count].tobytes()

@@ -151,7 +151,7 @@ def encode_state(
 def pack_state(
     n: int, count: int, records: bytes, *, boot_id: int, seq: int, dropped: int, t0_unix_ns: int
 ) -> bytes:
-    """Header + already packed records (as ``SampleRing.take`` returns them) → payload."""
+    """Header + already packed records (as ``RecordReader.take`` returns them) → payload."""
     return HEADER.pack(VERSION, n, count, boot_id, seq, dropped, t0_unix_ns) + records
 
 
