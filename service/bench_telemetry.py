@@ -301,7 +301,7 @@ def _ratio(a: float, b: float) -> float | None:
 def _print_table(f: dict[str, Any]) -> None:
     tap = f["tap_us"]
     print(
-        f"tap (ring copy + inbox check): p50 {tap['p50']:.1f}  p99 {tap['p99']:.1f}  "
+        f"tap (CDI change + wake-up + inbox check): p50 {tap['p50']:.1f}  p99 {tap['p99']:.1f}  "
         f"max {tap['max']:.1f} µs"
     )
     rows = [

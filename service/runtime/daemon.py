@@ -130,7 +130,7 @@ class Daemon:
         """A collision stop's mode event, reported with its flight record after the write."""
         self._stop_ramp: tuple[int, np.ndarray] | None = None
         self.telemetry: TelemetryTap | None = None
-        """Set by safehrc.telemetry's service: ring copy + operator commands in the record stage."""
+        """Set by safehrc.telemetry's service: CDI changes, the wake-up, operator commands."""
 
     # ------------------------------------------------------------- lifecycle
     def configure(self) -> None:
