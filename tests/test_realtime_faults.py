@@ -31,6 +31,7 @@ from tests.inprocess import RATE_HZ, serving_plant, skeleton_scenario, slow_real
 T = 1.0 / RATE_HZ
 LIMIT = 5  # overrun_limit
 STALL_FROM = 40  # estimator call at which the stall starts (the arm is NOMINAL by then)
+MAKE_ESTIMATOR = daemon_module.make_estimator  # the real one (a rerun must not wrap a wrapper)
 
 
 SPINNING = {"spin_us": 2000.0, "read_poll": True}  # loop.*: busy-wait the wake and the read
@@ -61,7 +62,7 @@ def _run(
     **loop: Any,
 ) -> tuple[Daemon, SimulatedPlant]:
     config = _config(**loop)
-    real = daemon_module.make_estimator
+    real = MAKE_ESTIMATOR
 
     class Stalling:
         """The real estimator, asleep for 1.5 periods on ``stall_cycles`` cycles in a row."""

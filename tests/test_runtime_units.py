@@ -166,3 +166,24 @@ def test_bench_reads_a_collision_stops_cause_from_its_flight_record():
     }
     assert _stop_context(record) == {"stale_cycles_before": 2, "tau_ext_hat_peak_nm": 4.25}
     assert _stop_context(None) == {} and _stop_context({"q": []}) == {}
+
+
+@pytest.mark.parametrize(("ring", "written"), [(True, 5), (True, 23), (False, 5), (False, 10)])
+def test_the_flight_record_is_the_last_rows_of_the_record(ring, written):
+    """``CycleRecorder.last`` copies only the last rows, and they are those of ``arrays``
+    (time order, across the ring's wrap)."""
+    from safehrc.runtime.recorder import CycleRecorder
+
+    rec = CycleRecorder(10, 2, ring=ring)
+    for k in range(written):
+        row = rec.row()
+        rec.data["t"][row] = float(k)
+        rec.data["q"][row] = [k, -k]
+        rec.commit()
+    arrays = rec.arrays()
+    for cycles in (0, 3, 10, 50):
+        last = rec.last(cycles)
+        expect = {key: (v[-cycles:] if cycles else v[:0]).tolist() for key, v in arrays.items()}
+        assert last == expect
+    if ring:  # the newest four cycles, whatever the wrap
+        assert rec.last(4)["t"] == [float(k) for k in range(written - 4, written)]

@@ -168,6 +168,39 @@ def test_subscriber_receives_every_sample_as_the_cycle_recorded_it():
     assert service.stats()["published"] == 1503 and service.stats()["dropped"] == 0
 
 
+def test_the_stop_ramp_is_published_and_nothing_is_lost_at_shutdown():
+    """SIGTERM's path: the ramp cycles (STOPPING) are recorded in the flight recorder and
+    published from it; after ``service.stop()`` flushes, the subscriber has every sample the
+    cycle recorded, in order, and nothing was dropped."""
+    port = free_port()
+    received: list[Any] = []
+    with (
+        lockstep_daemon(telemetry_config(port), scenario(duration_s=2.0)) as daemon,
+        TelemetryService(daemon.config, log=lambda m: None) as service,
+    ):
+        service.attach(daemon)
+        service.start()
+        with client_session(port) as session:
+            session.declare_subscriber(
+                f"{PREFIX}/state", lambda s: received.append(decode_state(s.payload.to_bytes()))
+            )
+            wait_for(service.state_subscribed)
+            for _ in range(305):
+                daemon.step()
+            daemon.shutdown()
+            service.stop()
+            total = daemon.recorder.count
+            wait_for(lambda: sum(b.count for b in received) >= total)
+    samples = np.concatenate([b.samples for b in received])
+    assert total > 305 and len(samples) == total and received[-1].dropped == 0
+    cycles = np.rint(samples["t"] / daemon.config.period_s)
+    assert np.all(np.diff(cycles) == 1)  # every cycle once, in order
+    modes = samples["mode"]
+    ramp = modes == int(Mode.STOPPING)
+    assert ramp.sum() == total - 305 and np.all(ramp[305:])  # the ramp, at the end
+    assert np.all(samples["tau_c"][-1] == 0.0)  # ends at zero torque
+
+
 def test_status_and_events_over_zenoh():
     port = free_port()
     events: list[dict[str, Any]] = []

@@ -66,6 +66,14 @@ class CycleRecorder:
         return {k: np.concatenate([v[start:], v[:start]]) for k, v in self.data.items()}
 
     def last(self, cycles: int) -> dict[str, list]:
-        """The last ``cycles`` rows as plain lists (a flight record for an event)."""
-        arrays = self.arrays()
-        return {k: v[-cycles:].tolist() for k, v in arrays.items()}
+        """The last ``cycles`` rows as plain lists (a flight record for an event).
+
+        Only those rows are copied: the cycle calls this at a fault or a stop, and the ring
+        may be long (the telemetry thread reads it too)."""
+        length = min(self.count, self.capacity)
+        n = max(0, min(cycles, length))
+        if self.ring:
+            rows = np.arange(self.count - n, self.count) % self.capacity
+        else:
+            rows = np.arange(length - n, length)
+        return {k: v[rows].tolist() for k, v in self.data.items()}

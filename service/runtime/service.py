@@ -41,8 +41,10 @@ from safehrc.runtime.supervisor import Fault
 from safehrc.telemetry import telemetry_service
 
 FLIGHT_RECORDER_CYCLES = 2000
-"""Cycles the ring keeps; ``--out DIR`` writes them to DIR/flight.npz at exit (the recorder's
-signals, as ``safehrc sim`` writes telemetry.npz) — what the cycle saw before it stopped."""
+"""Cycles the ring keeps at least (more when ``telemetry.ring_capacity`` asks: the telemetry
+thread reads it); ``--out DIR`` writes them to DIR/flight.npz at exit (the recorder's signals,
+as ``safehrc sim`` writes telemetry.npz, the stop ramp included) — what the cycle saw before
+it stopped."""
 RSS_WARMUP_S = 10.0
 """RSS is sampled at activation, after this much of the cycle (allocations of the first
 cycles: histograms, caches) and at the end; growth = end − warm (``bench soak``)."""

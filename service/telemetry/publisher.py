@@ -2,7 +2,7 @@
 
 * ``TelemetryTap.on_cycle`` runs in the cycle's record stage (``Daemon.telemetry``): the
   sample is already in the cycle's flight recorder, which the thread reads
-  (safehrc.telemetry.ring); the tap notes CDI changes, falls a wake-up due once per batch
+  (safehrc.telemetry.ring); the tap notes CDI changes, marks a wake-up due once per batch
   and executes at most one accepted operator command. No lock, no wait, no copy, no
   allocation on the sample path.
 * ``TelemetryService`` owns one thread, at a low SCHED_FIFO priority when permitted (see
@@ -79,7 +79,7 @@ class TelemetryTap:
         """Note a CDI change; run one command. The sample itself (t, q, q̂̇, τ_c, τ̂_d, q_r,
         mode) the cycle has just recorded: the thread reads it from the flight recorder.
 
-        Once per batch a wake-up of the telemetry thread falls due; ``hand_off`` sends it.
+        Once per batch it marks a wake-up of the telemetry thread due; ``hand_off`` sends it.
         """
         cdi = daemon.cdi
         if cdi is not None and cdi.decision != self._kappa:

@@ -33,8 +33,9 @@ class RecordReader:
         self.capacity = recorder.capacity
         self.dof = recorder.dof
         self.dtype = state_dtype(recorder.dof)
-        self._out = np.zeros(self.capacity, dtype=self.dtype)
         self._columns = [(name, recorder.data[name]) for name in WIRE_COLUMNS]
+        self._out = np.zeros(0, dtype=self.dtype)
+        self._fields: list[tuple[np.ndarray, np.ndarray]] = []
         self.read = 0
         """Next sample the reader takes."""
         self.dropped = 0
@@ -65,16 +66,19 @@ class RecordReader:
         count = min(limit, written - start)
         if count <= 0:
             return start, 0, b""
+        if count > len(self._out):  # sized to the largest take (a batch), in this thread
+            self._out = np.zeros(count, dtype=self.dtype)
+            self._fields = [(self._out[name], column) for name, column in self._columns]
         first = start % cap
         out = self._out
         if first + count <= cap:
-            for name, column in self._columns:
-                out[name][:count] = column[first : first + count]
+            for field, column in self._fields:
+                field[:count] = column[first : first + count]
         else:
             split = cap - first
-            for name, column in self._columns:
-                out[name][:split] = column[first:]
-                out[name][split:count] = column[: count - split]
+            for field, column in self._fields:
+                field[:split] = column[first:]
+                field[split:count] = column[: count - split]
         self.read = start + count
         # The producer may have started overwriting samples seq ≤ written_now − cap meanwhile.
         torn = min(count, self.written - cap + 1 - start)
