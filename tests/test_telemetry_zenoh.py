@@ -133,12 +133,14 @@ def secret_file(tmp_path: Path) -> Path:
 
 
 # ------------------------------------------------------------------------------------ state
-def test_subscriber_receives_every_sample_as_the_cycle_recorded_it():
+def _published_state(drive: Callable[[Daemon], None]) -> tuple[Daemon, TelemetryService, list]:
+    """A lockstep daemon with telemetry and a state subscriber on loopback; ``drive`` runs
+    its cycles, then the service stops (flushing the partial batch) and every sample the
+    cycle recorded has arrived. Returns the daemon, the service and the received batches."""
     port = free_port()
-    config = telemetry_config(port)
     received: list[Any] = []
     with (
-        lockstep_daemon(config, scenario(duration_s=2.0)) as daemon,
+        lockstep_daemon(telemetry_config(port), scenario(duration_s=2.0)) as daemon,
         TelemetryService(daemon.config, log=lambda m: None) as service,
     ):
         service.attach(daemon)
@@ -148,10 +150,23 @@ def test_subscriber_receives_every_sample_as_the_cycle_recorded_it():
                 f"{PREFIX}/state", lambda s: received.append(decode_state(s.payload.to_bytes()))
             )
             wait_for(service.state_subscribed)
-            for _ in range(1503):
-                daemon.step()
-            service.stop()  # flushes the partial batch
-            wait_for(lambda: sum(b.count for b in received) >= 1503)
+            drive(daemon)
+            service.stop()
+            total = daemon.recorder.count
+            wait_for(lambda: sum(b.count for b in received) >= total)
+    return daemon, service, received
+
+
+def _step(cycles: int) -> Callable[[Daemon], None]:
+    def drive(daemon: Daemon) -> None:
+        for _ in range(cycles):
+            daemon.step()
+
+    return drive
+
+
+def test_subscriber_receives_every_sample_as_the_cycle_recorded_it():
+    daemon, service, received = _published_state(_step(1503))
     seqs = [b.seq for b in received]
     assert seqs == list(range(0, 1510, 10))[: len(seqs)]  # batches of 10, in order, no gap
     assert [b.count for b in received[:-1]] == [10] * (len(received) - 1) and received[
@@ -172,25 +187,13 @@ def test_the_stop_ramp_is_published_and_nothing_is_lost_at_shutdown():
     """SIGTERM's path: the ramp cycles (STOPPING) are recorded in the flight recorder and
     published from it; after ``service.stop()`` flushes, the subscriber has every sample the
     cycle recorded, in order, and nothing was dropped."""
-    port = free_port()
-    received: list[Any] = []
-    with (
-        lockstep_daemon(telemetry_config(port), scenario(duration_s=2.0)) as daemon,
-        TelemetryService(daemon.config, log=lambda m: None) as service,
-    ):
-        service.attach(daemon)
-        service.start()
-        with client_session(port) as session:
-            session.declare_subscriber(
-                f"{PREFIX}/state", lambda s: received.append(decode_state(s.payload.to_bytes()))
-            )
-            wait_for(service.state_subscribed)
-            for _ in range(305):
-                daemon.step()
-            daemon.shutdown()
-            service.stop()
-            total = daemon.recorder.count
-            wait_for(lambda: sum(b.count for b in received) >= total)
+
+    def run_then_shut_down(daemon: Daemon) -> None:
+        _step(305)(daemon)
+        daemon.shutdown()
+
+    daemon, _, received = _published_state(run_then_shut_down)
+    total = daemon.recorder.count
     samples = np.concatenate([b.samples for b in received])
     assert total > 305 and len(samples) == total and received[-1].dropped == 0
     cycles = np.rint(samples["t"] / daemon.config.period_s)
