@@ -130,6 +130,16 @@ class IsmoConfig:
         doc="share of Γ2 v1 + v2 in the step filter's input: 1 = fastest (≈ 30 % overshoot on "
         "an ideal step), 0.5 ≈ no overshoot (+3 ms)",
     )
+    step_capture_band_rad_s2: float = param(
+        6.0,
+        units="rad/s²",
+        ge=0,
+        doc="step capture: once the step filter leaves d̂ by more than this, the step stage's "
+        "band halves each period, so the output closes on the step; 0 = off",
+    )
+    step_capture_tau_s: float = param(
+        0.02, units="s", gt=0, doc="time constant of the band's return after a capture"
+    )
     smooth_band_rad_s2: float = param(
         0.15, units="rad/s²", ge=0, doc="leash of the output smoother around d̂; 0 = off"
     )
@@ -652,7 +662,8 @@ def validate_telemetry(config: DaemonConfig, file: str) -> None:
 
 
 def validate_observer(observer: ObserverConfig, n: int, period_s: float, file: str) -> None:
-    """F̂ vectors one per joint; the ISMO's gains pass the stability rule at T (``ismo``)."""
+    """F̂ vectors one per joint; the step capture beyond the step band; the ISMO's gains pass
+    the stability rule at T (``ismo``)."""
     from safehrc.estimation.ismo import stability_radius
 
     friction = observer.friction
@@ -667,6 +678,14 @@ def validate_observer(observer: ObserverConfig, n: int, period_s: float, file: s
     uses_ismo = observer.kind == "ismo" or (
         observer.kind == "momentum" and observer.momentum.velocity == "ismo"
     )
+    ismo = observer.ismo
+    if 0.0 < ismo.step_capture_band_rad_s2 < ismo.step_band_rad_s2:
+        raise ConfigError(
+            file,
+            "observer.ismo.step_capture_band_rad_s2",
+            f"0 (off) or at least step_band_rad_s2 ({ismo.step_band_rad_s2:g})",
+            ismo.step_capture_band_rad_s2,
+        )
     if uses_ismo:
         radius = stability_radius(observer.ismo, period_s, observer.ismo.velocity_bound_rad_s)
         if radius >= 1.0:

@@ -216,6 +216,63 @@ def test_trend_smoother_removes_noise_on_a_level():
     assert np.std(out[1000:]) < 0.5 * np.std(raw[1000:])
 
 
+COUNT_RAD = 2.0 * math.pi / (2000 * 100)  # planar3's encoder quantum
+
+
+def _step_run(capture_band: float, d_step: float, steps: int = 400, start: int = 200):
+    """Unit-mass joint at rest, quantised encoders, a disturbance step d_step [rad/s²] at
+    period ``start``; the default ISMO with the step capture at ``capture_band`` (0 = off) and
+    the output smoother off, so the output is the step stage's. Returns (output, d̂, d̂_fast,
+    leash, x̂2) per period."""
+    gains = dataclasses.replace(
+        IsmoConfig(), step_capture_band_rad_s2=capture_band, smooth_band_rad_s2=0.0
+    )
+    obs = IntegralSlidingModeObserver(UnitMass(1), T, gains)
+    rows = np.zeros((steps, 5))
+    for k in range(steps):
+        t = max(0, k - start) * T
+        q = COUNT_RAD * np.round(0.5 * d_step * t * t / COUNT_RAD)
+        obs.update(np.array([q]), np.zeros(1))
+        rows[k] = obs.tau_ext_hat[0], obs.d_hat[0], obs.d_fast[0], obs.leash[0], obs.dq_hat[0]
+    return rows.T
+
+
+def test_step_capture_closes_on_a_step_and_leaves_the_loop_alone():
+    """Beyond the capture band the leash halves each period, so the output closes on the fast
+    filter instead of trailing it by the fixed band; d̂, the fast filter and x̂2 are the same
+    with and without (the capture acts on the output only); the leash returns to the band,
+    and where the fast filter is inside it the output is d̂ again."""
+    d = 12.0
+    out, d_hat, fast, leash, dq = _step_run(6.0, d)
+    out0, d_hat0, fast0, leash0, dq0 = _step_run(0.0, d)
+    assert np.array_equal(d_hat, d_hat0) and np.array_equal(dq, dq0)
+    assert np.array_equal(fast, fast0) and np.all(leash0 == 3.0)
+    beyond = np.flatnonzero(np.abs(fast - d_hat) > 6.0)
+    gaps = np.flatnonzero(np.diff(beyond) > 1)
+    run = beyond[: gaps[0] + 1] if gaps.size else beyond  # the first stretch beyond
+    assert run.size >= 3
+    for m, k in enumerate(run):
+        assert leash[k] == 3.0 * 0.5 ** (m + 1)  # halved each period beyond the capture band
+        assert out[k] - out0[k] == pytest.approx(3.0 - leash[k])  # that much closer to fast
+    rise = slice(run[0], run[-1] + 1)
+    assert np.all(out[rise] > out0[rise])
+    assert int(np.argmax(out >= 0.75 * d)) < int(np.argmax(out0 >= 0.75 * d))  # sooner
+    assert 2.9 < leash[-1] < 3.0  # returned (τ 20 ms), never past the band
+    inside = np.abs(fast - d_hat) < leash
+    assert inside[-50:].any() and np.array_equal(out[-50:][inside[-50:]], d_hat[-50:][inside[-50:]])
+
+
+def test_step_capture_is_inert_below_its_band():
+    """Quantisation noise and a step whose fast filter never leaves d̂ by more than the
+    capture band: the output is the fixed band's, bit for bit."""
+    for d in (0.0, 6.0):
+        got = _step_run(6.0, d)
+        fixed = _step_run(0.0, d)
+        assert np.abs(got[2] - got[1]).max() <= 6.0
+        assert np.array_equal(got[0], fixed[0])
+    assert np.abs(got[2] - got[1]).max() > 3.0  # the step band was left (d = 6)
+
+
 def test_step_delays_and_observer_metrics():
     t = np.arange(1000) * T
     truth = np.zeros((1000, 2))
@@ -252,6 +309,14 @@ def test_config_rejects_gains_the_rule_calls_unstable(tmp_path: Path):
     thesis["discretization"] = "implicit"
     config = load_config(_write_config(tmp_path, {"kind": "ismo", "ismo": thesis}))
     assert config.observer.ismo.delta_s == 0.1
+
+
+def test_config_rejects_a_capture_band_inside_the_step_band(tmp_path: Path):
+    ismo = {"step_band_rad_s2": 3.0, "step_capture_band_rad_s2": 2.0}
+    with pytest.raises(ConfigError, match=r"observer\.ismo\.step_capture_band_rad_s2"):
+        load_config(_write_config(tmp_path, {"kind": "ismo", "ismo": ismo}))
+    ismo["step_capture_band_rad_s2"] = 0.0  # off
+    assert load_config(_write_config(tmp_path, {"kind": "ismo", "ismo": ismo}))
 
 
 def test_config_checks_friction_vectors(tmp_path: Path):

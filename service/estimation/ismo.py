@@ -64,6 +64,21 @@ step built up), ≈ 30–50 % beyond the new level for ≈ 10 ms. ``step_lead`` 
 that share of Γ2 v1 + v2 into the fast filter: 0.7 → 6–7 ms, 8–34 %; 0.5 → 8 ms, 2–20 %.
 Smooth disturbances (half sines, ramps) never leave the band: no overshoot there.
 
+**Step capture** (``step_capture_band_rad_s2`` > 0, beyond the step band): at the band's edge
+the output trails the fast filter by the whole band, M̂·3 rad/s² — a fifth of a 15 N·m step on
+joint 1 — which is what held the 50 % delay at 6 ms with friction or inertia error. When the
+fast filter leaves d̂ by more than the capture band, the change is a step, not noise: the band
+halves each period while it stays beyond (the output closes on the fast filter in a few
+periods, without a jump of the whole band), and it returns with ``step_capture_tau_s`` once
+the fast filter is back inside. Below the capture band nothing changes, bit for bit. The
+capture band sits where the free motion never reaches: the largest |d̂_fast − d̂| in 10 min of
+``cdi-free-fast`` (fast motion at 70 % of the torque limit) is 2.9 / 4.7 / 3.9 rad/s² per
+joint, on the squares' steps 10–36; with 6 rad/s² that run's τ̂_d is unchanged after its first
+0.2 s and so are the sines and triangles, while the squares' delays become 5 / 5 / 5 ms with
+friction (6 / 6 / 6 without capture) and with inertia error (5 / 6 / 6), overshoot 28–50 %
+(23–55 % without). Capturing at the step band itself (3 rad/s²) is as fast but fires
+every ≈ 0.4 s in that free motion (up to 2.9 N·m on τ̂_d: the CDI's gate is 2.1).
+
 **Output smoothing** (optional, ``smooth_band_rad_s2`` > 0): the output
 then passes a slow filter (``smooth_tau_s``) held on a leash of ±band around it per joint:
 while the estimate only wanders by quantisation noise the output is the slow filter's, and
@@ -258,6 +273,8 @@ class IntegralSlidingModeObserver:
         self.step_band = float(g.step_band_rad_s2)
         self.step_gain = 1.0 - math.exp(-self.period_s / g.step_tau_s)
         self._c_fast = float(g.step_lead)
+        self.capture_band = float(g.step_capture_band_rad_s2) if self.step_band > 0 else 0.0
+        self.capture_gain = 1.0 - math.exp(-self.period_s / g.step_capture_tau_s)
         self.smooth_band = float(g.smooth_band_rad_s2)
         self.smooth_gain = 1.0 - math.exp(-self.period_s / g.smooth_tau_s)
         trend = g.smooth_trend_tau_s
@@ -282,6 +299,7 @@ class IntegralSlidingModeObserver:
         self.s: list[float] = [0.0] * n
         self.d_hat: list[float] = [0.0] * n  # d̂ of (3.15) [rad/s²]
         self.d_fast: list[float] = [0.0] * n
+        self.leash: list[float] = [self.step_band] * n  # the step stage's band now [rad/s²]
         self.d_out: list[float] = [0.0] * n  # the output d̂ (after the output filters)
         self.d_slope: list[float] = [0.0] * n  # the smoother's trend [rad/s² per period]
         self._x2: list[float] = [0.0] * n
@@ -362,6 +380,7 @@ class IntegralSlidingModeObserver:
         acc = self.model.forward_dynamics(self._q_prev, self.dq_hat, tau).tolist()
         fb = 1.0 if self.feedback else 0.0
         a_f, a_s, band = self.filter_gain, self.step_gain, self.step_band
+        capture, a_c, leash = self.capture_band, self.capture_gain, self.leash
         a_o, band_o, a_b = self.smooth_gain, self.smooth_band, self.trend_gain
         d_hat, d_fast, d_out, slope = self.d_hat, self.d_fast, self.d_out, self.d_slope
         out = [0.0] * self.dof
@@ -376,10 +395,15 @@ class IntegralSlidingModeObserver:
             if band > 0.0:
                 d_fast[i] += a_s * (d_prev + self._c_fast * cv * v1[i] - d_fast[i])
                 dev = d_fast[i] - o
-                if dev > band:
-                    o += dev - band
-                elif dev < -band:
-                    o += dev + band
+                w = band
+                if capture:  # beyond the capture band it is a step: close on it
+                    w = leash[i]
+                    w = w * 0.5 if abs(dev) > capture else w + a_c * (band - w)
+                    leash[i] = w
+                if dev > w:
+                    o += dev - w
+                elif dev < -w:
+                    o += dev + w
             if band_o > 0.0:  # slow filter (Holt's with a trend) on a leash of ±band_o
                 prev = d_out[i]
                 y = prev + slope[i] if a_b else prev  # without a trend the slope stays 0
