@@ -244,7 +244,11 @@ class _PlaybackVelocity:
         self.dq_hat = np.zeros(rows.shape[1])
         self._row = 0
 
-    def update(self, q: np.ndarray, tau_applied: np.ndarray) -> None:
+    def update(
+        self, q: np.ndarray, tau_applied: np.ndarray, news: np.ndarray | None = None
+    ) -> None:
+        """The next recorded row, whatever ``news`` (the row already is what the run's
+        estimator made of it)."""
         self.dq_hat[:] = self.rows[self._row]
         self._row += 1
 

@@ -113,3 +113,24 @@ def test_identical_results_run_to_run_and_in_replay(kind: str):
     rep = replay(make_observer(observer, Planar3Model(), T), a.telemetry)
     assert np.array_equal(rep.tau_ext_hat, a.telemetry["tau_ext_hat"])
     assert np.array_equal(rep.dq_hat, a.telemetry["dq_hat"])
+
+
+def test_bench_scenario_replays_reproduce_the_closed_loops():
+    """``safehrc bench observer``'s per-scenario pass on a 2 s cut with the square's step at
+    1 s: both closed loops replay bit for bit, and the K_O sweep — the momentum observer on the
+    run's recorded q̂̇ — gives at the daemon's K_O exactly the filtered-difference run's own τ̂."""
+    from safehrc.bench_observer import bench_scenario, score
+
+    model = Planar3Model()
+    result = bench_scenario(
+        CONFIG, _scenario("observer-sec35-square", 2.0, shift_s=11.5), model, lambda _m: None
+    )
+    rows = {r["variant"]: r for r in result["observers"]}
+    assert rows["ismo"]["replay_exact"] and rows["ismo"]["step_delay_ms"]
+    fd = rows["momentum, q̇ filtered diff."]
+    assert fd["replay_exact"]
+    tel, truth, _ = result["_series"]["momentum-filtered_difference"]
+    own = score("momentum", tel, truth, T, tel["tau_ext_hat"], tel["dq_hat"])
+    k_o = f"{CONFIG.observer.momentum.k_o:g}"
+    assert fd["k_o_sweep_tau_rmse_nm"][k_o] == own["tau_rmse_nm"]
+    assert "momentum, q̇ from ISMO" in rows
