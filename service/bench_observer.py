@@ -237,7 +237,8 @@ def bench_scenario(
 
 
 class _PlaybackVelocity:
-    """A velocity source that replays recorded q̂̇ rows (the run's own estimator's output)."""
+    """A velocity source that replays recorded q̂̇ rows (the run's own estimator's output).
+    No ``predict``: ``replay`` feeds every recorded row through ``update``."""
 
     def __init__(self, rows: np.ndarray) -> None:
         self.rows = rows

@@ -134,8 +134,9 @@ class IsmoConfig:
         6.0,
         units="rad/s²",
         ge=0,
-        doc="step capture: once the step filter leaves d̂ by more than this, the step stage's "
-        "band halves each period, so the output closes on the step; 0 = off",
+        doc="step capture: once the step filter leaves d̂ by more than this (0 = off, else at "
+        "least step_band_rad_s2), the step stage's band halves each period, so the output "
+        "closes on the step",
     )
     step_capture_tau_s: float = param(
         0.02, units="s", gt=0, doc="time constant of the band's return after a capture"
@@ -679,7 +680,7 @@ def validate_observer(observer: ObserverConfig, n: int, period_s: float, file: s
         observer.kind == "momentum" and observer.momentum.velocity == "ismo"
     )
     ismo = observer.ismo
-    if 0.0 < ismo.step_capture_band_rad_s2 < ismo.step_band_rad_s2:
+    if uses_ismo and 0.0 < ismo.step_capture_band_rad_s2 < ismo.step_band_rad_s2:
         raise ConfigError(
             file,
             "observer.ismo.step_capture_band_rad_s2",

@@ -126,7 +126,9 @@ def test_bench_scenario_replays_reproduce_the_closed_loops():
         CONFIG, _scenario("observer-sec35-square", 2.0, shift_s=11.5), model, lambda _m: None
     )
     rows = {r["variant"]: r for r in result["observers"]}
-    assert rows["ismo"]["replay_exact"] and rows["ismo"]["step_delay_ms"]
+    ismo = rows["ismo"]
+    assert ismo["replay_exact"] and len(ismo["step_delay_ms"]) == 3, ismo
+    assert max(ismo["step_delay_ms"]) <= 8.0, ismo
     fd = rows["momentum, q̇ filtered diff."]
     assert fd["replay_exact"]
     tel, truth, _ = result["_series"]["momentum-filtered_difference"]

@@ -219,11 +219,11 @@ def test_trend_smoother_removes_noise_on_a_level():
 COUNT_RAD = 2.0 * math.pi / (2000 * 100)  # planar3's encoder quantum
 
 
-def _step_run(capture_band: float, d_step: float, steps: int = 400, start: int = 200):
+def _step_run(capture_band: float, d_step: float, steps: int = 1400, start: int = 200):
     """Unit-mass joint at rest, quantised encoders, a disturbance step d_step [rad/s²] at
     period ``start``; the default ISMO with the step capture at ``capture_band`` (0 = off) and
     the output smoother off, so the output is the step stage's. Returns (output, d̂, d̂_fast,
-    leash, x̂2) per period."""
+    the step stage's band, x̂2) per period."""
     gains = dataclasses.replace(
         IsmoConfig(), step_capture_band_rad_s2=capture_band, smooth_band_rad_s2=0.0
     )
@@ -233,33 +233,41 @@ def _step_run(capture_band: float, d_step: float, steps: int = 400, start: int =
         t = max(0, k - start) * T
         q = COUNT_RAD * np.round(0.5 * d_step * t * t / COUNT_RAD)
         obs.update(np.array([q]), np.zeros(1))
-        rows[k] = obs.tau_ext_hat[0], obs.d_hat[0], obs.d_fast[0], obs.leash[0], obs.dq_hat[0]
+        rows[k] = (
+            obs.tau_ext_hat[0], obs.d_hat[0], obs.d_fast[0], obs.step_width[0], obs.dq_hat[0]
+        )  # fmt: skip
     return rows.T
 
 
 def test_step_capture_closes_on_a_step_and_leaves_the_loop_alone():
-    """Beyond the capture band the leash halves each period, so the output closes on the fast
-    filter instead of trailing it by the fixed band; d̂, the fast filter and x̂2 are the same
-    with and without (the capture acts on the output only); the leash returns to the band,
-    and where the fast filter is inside it the output is d̂ again."""
+    """Beyond the capture band the step stage's band halves each period, so the output closes
+    on the fast filter instead of trailing it by the fixed band; d̂, the fast filter and x̂2 are
+    the same with and without (the capture acts on the output only); the band returns, and
+    then the output is the one without capture again (within rounding)."""
     d = 12.0
-    out, d_hat, fast, leash, dq = _step_run(6.0, d)
-    out0, d_hat0, fast0, leash0, dq0 = _step_run(0.0, d)
+    out, d_hat, fast, width, dq = _step_run(6.0, d)
+    out0, d_hat0, fast0, _, dq0 = _step_run(0.0, d)
     assert np.array_equal(d_hat, d_hat0) and np.array_equal(dq, dq0)
-    assert np.array_equal(fast, fast0) and np.all(leash0 == 3.0)
+    assert np.array_equal(fast, fast0)
     beyond = np.flatnonzero(np.abs(fast - d_hat) > 6.0)
     gaps = np.flatnonzero(np.diff(beyond) > 1)
     run = beyond[: gaps[0] + 1] if gaps.size else beyond  # the first stretch beyond
     assert run.size >= 3
     for m, k in enumerate(run):
-        assert leash[k] == 3.0 * 0.5 ** (m + 1)  # halved each period beyond the capture band
-        assert out[k] - out0[k] == pytest.approx(3.0 - leash[k])  # that much closer to fast
+        assert width[k] == 3.0 * 0.5 ** (m + 1)  # halved each period beyond the capture band
+        assert out[k] - out0[k] == pytest.approx(3.0 - width[k])  # that much closer to fast
     rise = slice(run[0], run[-1] + 1)
     assert np.all(out[rise] > out0[rise])
     assert int(np.argmax(out >= 0.75 * d)) < int(np.argmax(out0 >= 0.75 * d))  # sooner
-    assert 2.9 < leash[-1] < 3.0  # returned (τ 20 ms), never past the band
-    inside = np.abs(fast - d_hat) < leash
-    assert inside[-50:].any() and np.array_equal(out[-50:][inside[-50:]], d_hat[-50:][inside[-50:]])
+    assert 3.0 - 1e-12 < width[-1] <= 3.0  # returned (τ 20 ms), never past the band
+    assert np.abs(out[-200:] - out0[-200:]).max() < 1e-9
+
+
+def test_reset_gives_the_step_stage_its_band_back():
+    obs = IntegralSlidingModeObserver(UnitMass(2), T, IsmoConfig())
+    obs.step_width[:] = [0.1, 0.2]
+    obs.reset()
+    assert obs.step_width == [IsmoConfig().step_band_rad_s2] * 2
 
 
 def test_step_capture_is_inert_below_its_band():

@@ -70,12 +70,13 @@ joint 1 — which is what held the 50 % delay at 6 ms with friction or inertia e
 fast filter leaves d̂ by more than the capture band, the change is a step, not noise: the band
 halves each period while it stays beyond (the output closes on the fast filter in a few
 periods, without a jump of the whole band), and it returns with ``step_capture_tau_s`` once
-the fast filter is back inside. Below the capture band nothing changes, bit for bit. The
+the fast filter is back inside the capture band (to the band within rounding, ≈ 1e-15). Until a
+first capture nothing changes, bit for bit; after it, only within that rounding. The
 capture band sits where the free motion never reaches: the largest |d̂_fast − d̂| in 10 min of
 ``cdi-free-fast`` (fast motion at 70 % of the torque limit) is 2.9 / 4.7 / 3.9 rad/s² per
 joint, on the squares' steps 10–36; with 6 rad/s² that run's τ̂_d is unchanged after its first
 0.2 s and so are the sines and triangles, while the squares' delays become 5 / 5 / 5 ms with
-friction (6 / 6 / 6 without capture) and with inertia error (5 / 6 / 6), overshoot 28–50 %
+friction and with inertia error (6 / 6 / 6 and 5 / 6 / 6 without), overshoot 28–50 %
 (23–55 % without). Capturing at the step band itself (3 rad/s²) is as fast but fires
 every ≈ 0.4 s in that free motion (up to 2.9 N·m on τ̂_d: the CDI's gate is 2.1).
 
@@ -162,6 +163,7 @@ def thesis_gains(**changes: object) -> IsmoConfig:
         "equivalent_control": "v2",
         "feedback": False,
         "step_band_rad_s2": 0.0,
+        "step_capture_band_rad_s2": 0.0,
         "smooth_band_rad_s2": 0.0,
         "initial": "zero",
     }
@@ -299,7 +301,7 @@ class IntegralSlidingModeObserver:
         self.s: list[float] = [0.0] * n
         self.d_hat: list[float] = [0.0] * n  # d̂ of (3.15) [rad/s²]
         self.d_fast: list[float] = [0.0] * n
-        self.leash: list[float] = [self.step_band] * n  # the step stage's band now [rad/s²]
+        self.step_width: list[float] = [self.step_band] * n  # the step stage's band now [rad/s²]
         self.d_out: list[float] = [0.0] * n  # the output d̂ (after the output filters)
         self.d_slope: list[float] = [0.0] * n  # the smoother's trend [rad/s² per period]
         self._x2: list[float] = [0.0] * n
@@ -380,7 +382,7 @@ class IntegralSlidingModeObserver:
         acc = self.model.forward_dynamics(self._q_prev, self.dq_hat, tau).tolist()
         fb = 1.0 if self.feedback else 0.0
         a_f, a_s, band = self.filter_gain, self.step_gain, self.step_band
-        capture, a_c, leash = self.capture_band, self.capture_gain, self.leash
+        capture_band, a_c, width = self.capture_band, self.capture_gain, self.step_width
         a_o, band_o, a_b = self.smooth_gain, self.smooth_band, self.trend_gain
         d_hat, d_fast, d_out, slope = self.d_hat, self.d_fast, self.d_out, self.d_slope
         out = [0.0] * self.dof
@@ -396,10 +398,10 @@ class IntegralSlidingModeObserver:
                 d_fast[i] += a_s * (d_prev + self._c_fast * cv * v1[i] - d_fast[i])
                 dev = d_fast[i] - o
                 w = band
-                if capture:  # beyond the capture band it is a step: close on it
-                    w = leash[i]
-                    w = w * 0.5 if abs(dev) > capture else w + a_c * (band - w)
-                    leash[i] = w
+                if capture_band:  # beyond the capture band it is a step: close on it
+                    w = width[i]
+                    w = w * 0.5 if abs(dev) > capture_band else w + a_c * (band - w)
+                    width[i] = w
                 if dev > w:
                     o += dev - w
                 elif dev < -w:
