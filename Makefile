@@ -30,7 +30,15 @@ lint: setup
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 
+## typecheck: mypy on the package as Python imports it (safehrc.*, pyproject.toml's package-dir
+## map): run on the source folders, every `from safehrc…` import was Any and nothing across
+## modules was checked. A tree of symlinks gives mypy the installed layout; paths in its
+## messages read build/typecheck/safehrc/… for service/…, drivers/, sim_plant/.
 typecheck: setup
+	rm -rf build/typecheck && mkdir -p build/typecheck/safehrc
+	ln -s $(CURDIR)/service/* build/typecheck/safehrc/
+	ln -s $(CURDIR)/drivers build/typecheck/safehrc/drivers
+	ln -s $(CURDIR)/sim_plant build/typecheck/safehrc/sim_plant
 	$(BIN)/mypy
 
 unit: setup

@@ -52,6 +52,12 @@ CST_MODE = 10  # modes of operation 0x6060: cyclic synchronous torque
 _COB_ID_INVALID = 1 << 31
 
 
+def _node_id(node: canopen.RemoteNode) -> int:
+    """The node's id for an error: every node here is built with its id (canopen types it
+    Optional for nodes not yet addressed)."""
+    return -1 if node.id is None else int(node.id)
+
+
 @dataclass
 class DriveStats:
     """Counters per drive, updated by the cycle (never reset while running)."""
@@ -331,7 +337,7 @@ class DriveLink:
         try:
             node.sdo.download(index, sub, data)
         except canopen.SdoAbortedError as exc:
-            raise SdoAbortError(node.id, index, sub, exc.code) from None
+            raise SdoAbortError(_node_id(node), index, sub, exc.code) from None
         except canopen.SdoCommunicationError as exc:
             raise DriveTimeoutError(f"node {node.id}: SDO 0x{index:04X}:{sub:02X}: {exc}") from None
 
@@ -339,7 +345,7 @@ class DriveLink:
         try:
             return bytes(node.sdo.upload(index, sub))
         except canopen.SdoAbortedError as exc:
-            raise SdoAbortError(node.id, index, sub, exc.code) from None
+            raise SdoAbortError(_node_id(node), index, sub, exc.code) from None
         except canopen.SdoCommunicationError as exc:
             raise DriveTimeoutError(f"node {node.id}: SDO 0x{index:04X}:{sub:02X}: {exc}") from None
 

@@ -24,11 +24,11 @@ import dataclasses
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
-from safehrc.config import PROJECT_ROOT, DaemonConfig, load_config
+from safehrc.config import PROJECT_ROOT, ControllerKind, DaemonConfig, load_config
 from safehrc.control import make_controller, make_reference_shaper
 from safehrc.control.metrics import CONTROLLED, control_metrics, replay_gamma
 from safehrc.control.trajectory import Trajectory
@@ -75,7 +75,8 @@ def variant(config: DaemonConfig, kind: str) -> DaemonConfig:
         return dataclasses.replace(
             config, controller=dataclasses.replace(ctrl, kind="smc", smc=smc)
         )
-    return dataclasses.replace(config, controller=dataclasses.replace(ctrl, kind=kind))
+    plain = cast(ControllerKind, kind)  # the variants above are the only other names
+    return dataclasses.replace(config, controller=dataclasses.replace(ctrl, kind=plain))
 
 
 def _robot_spec(config: DaemonConfig) -> str | dict[str, str]:

@@ -237,8 +237,8 @@ def bench_scenario(
 
 
 class _PlaybackVelocity:
-    """A velocity source that replays recorded q̂̇ rows (the run's own estimator's output).
-    No ``predict``: ``replay`` feeds every recorded row through ``update``."""
+    """A velocity source that replays recorded q̂̇ rows (the run's own estimator's output);
+    ``replay`` feeds every row through ``update``, never ``predict``."""
 
     def __init__(self, rows: np.ndarray) -> None:
         self.rows = rows
@@ -252,6 +252,9 @@ class _PlaybackVelocity:
         estimator made of it)."""
         self.dq_hat[:] = self.rows[self._row]
         self._row += 1
+
+    def predict(self, tau_applied: np.ndarray) -> np.ndarray:
+        raise NotImplementedError("a replay has a recorded row for every cycle: nothing to predict")
 
 
 def _sweep(
@@ -363,7 +366,7 @@ def bench_observer(
     tel_fd = sine["momentum-filtered_difference"][0]
     for kind, tel in (("ismo", tel_ismo), ("momentum", tel_fd)):
         log(f"bench observer: compute per step, {kind} ({COMPUTE_REPEATS} replays, gc off)")
-        obs = dataclasses.replace(config.observer, kind=kind)
+        obs = dataclasses.replace(config.observer, kind="ismo" if kind == "ismo" else "momentum")
         figures["compute_us"][kind] = compute_cost(obs, model, config.period_s, tel)
     figures["goals"] = evaluate_goals(figures)
     figures["wall_s"] = round(time.perf_counter() - wall0, 1)

@@ -338,7 +338,9 @@ def _cmd_bench_all(args: argparse.Namespace) -> int:
         only = [n.strip() for n in args.only.split(",")] if args.only else None
         soak = 10.0 if args.minutes is None else args.minutes
         log = lambda m: print(m, file=sys.stderr, flush=True)  # noqa: E731
-        record = bench_all.run_all(out, config=args.config, soak_minutes=soak, only=only, log=log)
+        record: dict[str, Any] | None = bench_all.run_all(
+            out, config=args.config, soak_minutes=soak, only=only, log=log
+        )
     else:
         record_file = out / "all.json"
         record = json.loads(record_file.read_text()) if record_file.exists() else None

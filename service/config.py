@@ -249,9 +249,12 @@ class CbfConfig:
     feedforward_tau_ext: bool = param(True, doc="τ̂_d in the barrier's model of q̈")
 
 
+ControllerKind = Literal["pd", "super_twisting", "smc", "cbf_pd"]
+
+
 @dataclass(frozen=True)
 class ControllerConfig:
-    kind: Literal["pd", "super_twisting", "smc", "cbf_pd"] = param(
+    kind: ControllerKind = param(
         "pd",
         doc="pd: computed-torque PD (3.44); super_twisting: adaptive ST (5.28); smc: first-order "
         "SMC baseline; cbf_pd: CBF-QP safety filter on the PD",

@@ -332,10 +332,10 @@ def constraint_series(
         n_lin = len(config.constraints.linear)
         values = hard_constraint_values(config, q[rows], model)[:, n_lin:]
         t_rows = t[rows]
-        for i, c in enumerate(config.constraints.cartesian):
+        for i, plane in enumerate(config.constraints.cartesian):
             h_full = np.interp(t, t_rows, values[:, i])  # smooth in q: interpolation is enough
-            label = f"cartesian[{i}]: {c.link}, n={list(c.normal)}, offset={c.offset}"
-            series.append((label, h_full, c.margin, "m"))
+            label = f"cartesian[{i}]: {plane.link}, n={list(plane.normal)}, offset={plane.offset}"
+            series.append((label, h_full, plane.margin, "m"))
     return t, series
 
 

@@ -625,7 +625,7 @@ class SimulatedDrive:
                 usable = False
                 break
             entries.append(key)
-            chars += STRUCT_CHARS[self._vars[key].data_type]
+            chars += STRUCT_CHARS[self._vars[key].data_type or -1]  # checked by the entry test
         packer = struct.Struct("<" + chars) if usable and entries else None
         if packer is not None and packer.size * 8 > MAX_PDO_BITS:
             packer = None

@@ -10,6 +10,7 @@ import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -42,5 +43,6 @@ def run_plant(
         log(f"plant: {plant.cycle} SYNC periods simulated")
     if out_dir is not None:
         out_dir.mkdir(parents=True, exist_ok=True)
-        np.savez_compressed(out_dir / "truth.npz", **plant.truth.arrays())
+        arrays: dict[str, Any] = plant.truth.arrays()  # (numpy's stub reads ** as allow_pickle)
+        np.savez_compressed(out_dir / "truth.npz", **arrays)
     return plant

@@ -124,6 +124,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import Any
 
 import numpy as np
 
@@ -149,7 +150,7 @@ def thesis_gains(**changes: object) -> IsmoConfig:
     """Tab. 3.5 as printed (δ_a read as δ_e) in the dissertation's scheme: forward Euler, v2
     alone, no feedback, no step tracking, x̂(0) = 0; τ_f (not given) 5 ms. ``changes``
     override fields (e.g. ``discretization="implicit"``)."""
-    base: dict[str, object] = {
+    base: dict[str, Any] = {
         "epsilon_s": 190.0,
         "rho_s": 240.0,
         "alpha_s": 10.0,

@@ -164,7 +164,8 @@ def _run(
         with (out_dir / "events.jsonl").open("w") as fh:
             for event in daemon.events:
                 fh.write(json.dumps(event, separators=(",", ":")) + "\n")
-        np.savez_compressed(out_dir / "flight.npz", **daemon.recorder.arrays())
+        arrays: dict[str, Any] = daemon.recorder.arrays()  # (numpy's stub reads ** as allow_pickle)
+        np.savez_compressed(out_dir / "flight.npz", **arrays)
     return summary
 
 
