@@ -21,7 +21,7 @@ observer:                                         # SPEC §2; designed for T = 1
          discretization: implicit, equivalent_control: injection, feedback: true,
          step_band_rad_s2: 3.0, step_tau_s: 0.001, step_lead: 1.0,
          step_capture_band_rad_s2: 6.0, step_capture_tau_s: 0.02,
-         smooth_band_rad_s2: 0.15, smooth_tau_s: 0.02,
+         smooth_band_rad_s2: 0.2, smooth_tau_s: 0.02, smooth_trend_tau_s: 0.1,
          initial: measured}
   momentum: {k_o: 100, velocity: filtered_difference}
   friction: {coulomb_nm: [], viscous_nms: []}     # F̂ (identified), empty = none

@@ -142,11 +142,11 @@ class IsmoConfig:
         0.02, units="s", gt=0, doc="time constant of the band's return after a capture"
     )
     smooth_band_rad_s2: float = param(
-        0.15, units="rad/s²", ge=0, doc="leash of the output smoother around d̂; 0 = off"
+        0.2, units="rad/s²", ge=0, doc="leash of the output smoother around d̂; 0 = off"
     )
     smooth_tau_s: float = param(0.02, units="s", gt=0, doc="time constant of the smoother")
     smooth_trend_tau_s: float = param(
-        0.0,
+        0.1,
         units="s",
         ge=0,
         doc="time constant of the smoother's slope estimate (Holt's trend: ramps without "

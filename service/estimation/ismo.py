@@ -94,12 +94,12 @@ joint it cost the cycle ≈ 0.4 µs). Measured (``safehrc bench observer``; the 
 the best scenario-tuned momentum observer, worst joint): first-order, band 0.15 — triangles
 1.04–1.10, Sec. 3.4 sines 1.10–1.13; band 0.25 alone — triangles 0.78–0.95 but Sec. 3.4
 1.17–1.27 (the lag); Holt, trend 50 ms, band 0.25 — triangles 0.79–0.95, sines 0.77–1.02,
-squares 0.72–0.81 (band 0.2–0.3 × trend 30–70 ms: ≤ 1.03). It is not the default: in fast free
-motion it lifts τ̂_d's model-error peaks by ≈ 4 % (2.39 → 2.49 N·m on joint 1 at 70 % of the
-torque limit), where the CDI's detection gate sits, and the CDI retrained on it raised
-free-motion false alarms from 0 to 38 per 10 min — mostly the retrained model's doing (it
-alarms on the default τ̂_d too), but not shippable (README "Observer"). Both output filters
-leave x̂2, d̂ and the loop untouched.
+squares 0.72–0.81 (band 0.2–0.3 × trend 30–70 ms: ≤ 1.03). The default since 2026-12-21 is
+Holt with trend 100 ms and band 0.2 (README "Observer"). It lifts τ̂_d's model-error peaks in
+fast free motion by ≈ 4 %, where the CDI's detection gate sits: a single MLP retrained on it
+alarmed there (38 per 10 min with trend 50 ms and band 0.25, 18 with these), the 5-model
+ensemble retrained on it does not (0 in 18 min of held-out free motion; README "CDI"). Both
+output filters leave x̂2, d̂ and the loop untouched.
 
 **Stability rule** (``stability_radius``): linearised about zero error the four error states
 per joint (e1, σ, e2, d̃) evolve as ξ_k = Φ ξ_{k−1} with a = α_s/δ_e, k = ϱ̄/δ_s,
