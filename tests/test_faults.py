@@ -227,8 +227,9 @@ def test_readings_that_come_back_in_fault_are_not_read_as_motion(nodes):
     (q̂̇ from the first difference, one count = 0.03 rad/s off): |τ̂_d| in FAULT stays below
     2.5 N·m until the return (≤ 1.6 measured over the starts) and below 5 N·m after it (the
     restart's first-difference velocity error, up to ≈ 3 rad/s² on d̂, which the step stage
-    follows for ≈ 10 ms: ≤ 4.3 measured, typically 0.3–1.5); fed through the injection, 1419
-    and 886 N·m. In FAULT the CDI's decisions are ignored."""
+    follows for ≈ 10 ms: ≤ 4.3 measured, median 0.4–0.8 over these starts); fed through the
+    injection, 1419 and 886 N·m. In FAULT the CDI's decisions are ignored."""
+    after_return = []
     for start in LOSS_STARTS_S:
         result = _run(*_all_drop(80, nodes, start), config=_hold_budget(50))
         fault = _only_fault(result, "tpdo_timeout")
@@ -237,7 +238,9 @@ def test_readings_that_come_back_in_fault_are_not_read_as_motion(nodes):
         assert np.all(tel["fresh_mask"][k0 + 80 :] == 0b111)  # back, in FAULT
         tau_hat, t = tel["tau_ext_hat"], tel["t"]
         assert np.abs(tau_hat[(t >= fault["t_s"]) & (t < t[k0 + 80])]).max() < 2.5, start
-        assert np.abs(tau_hat[t >= t[k0 + 80]]).max() < 5.0, start
+        after_return.append(np.abs(tau_hat[t >= t[k0 + 80]]).max())
+        assert after_return[-1] < 5.0, start
+    assert np.median(after_return) < 1.5  # the typical start
 
 
 @pytest.mark.parametrize("cycles", [15, 31, 45])
@@ -270,8 +273,9 @@ def test_a_long_tpdo_loss_in_free_motion_ends_without_a_false_collision(cycles):
         modes = [m["to"] for m in result.metrics["reaction"]["mode_changes"]]
         assert modes == ["NOMINAL", "STOPPING"], start
         assert np.all(tel["cdi_decision"][k0:] == 2), start  # 2: free
-    # within half a N·m (ten of the drive's torque quanta) of free motion's largest step
-    assert np.all(np.median(kicks, axis=0) < np.max(free_steps, axis=0) + 0.5)
+    # typically within half a N·m (ten of the drive's torque quanta) of the same start's
+    # largest step in free motion
+    assert np.all(np.median(np.array(kicks) - np.array(free_steps), axis=0) < 0.5)
 
 
 def test_a_collision_during_a_tpdo_loss_is_seen_on_the_encoders_return():

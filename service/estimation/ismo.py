@@ -80,7 +80,7 @@ friction and with inertia error (6 / 6 / 6 and 5 / 6 / 6 without), overshoot 28�
 (23–55 % without). Capturing at the step band itself (3 rad/s²) is as fast but fires
 every ≈ 0.4 s in that free motion (up to 2.9 N·m on τ̂_d: the CDI's gate is 2.1).
 
-**Output smoothing** (optional, ``smooth_band_rad_s2`` > 0): the output
+**Output smoothing** (``smooth_band_rad_s2`` > 0; on by default, with the trend): the output
 then passes a slow filter (``smooth_tau_s``) held on a leash of ±band around it per joint:
 while the estimate only wanders by quantisation noise the output is the slow filter's, and
 when it moves (a ramp, a step) the output follows at most the band behind. The 70 s Sec. 3.5
@@ -95,8 +95,9 @@ the best scenario-tuned momentum observer, worst joint): first-order, band 0.15 
 1.04–1.10, Sec. 3.4 sines 1.10–1.13; band 0.25 alone — triangles 0.78–0.95 but Sec. 3.4
 1.17–1.27 (the lag); Holt, trend 50 ms, band 0.25 — triangles 0.79–0.95, sines 0.77–1.02,
 squares 0.72–0.81 (band 0.2–0.3 × trend 30–70 ms: ≤ 1.03). The default since 2026-12-21 is
-Holt with trend 100 ms and band 0.2 (README "Observer"). It lifts τ̂_d's model-error peaks in
-fast free motion by ≈ 4 %, where the CDI's detection gate sits: a single MLP retrained on it
+Holt with trend 100 ms and band 0.2 (README "Observer": triangles 0.92–0.99, sines 0.90–1.02,
+squares 0.73–0.81). It lifts τ̂_d's model-error peaks in fast free motion (by ≈ 4 % with trend
+50 ms and band 0.25), where the CDI's detection gate sits: a single MLP retrained on it
 alarmed there (38 per 10 min with trend 50 ms and band 0.25, 18 with these), the 5-model
 ensemble retrained on it does not (0 in 18 min of held-out free motion; README "CDI"). Both
 output filters leave x̂2, d̂ and the loop untouched.
