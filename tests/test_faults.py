@@ -45,6 +45,11 @@ def _all_drop(
     ]
 
 
+def _first_loss(tel: dict) -> int:
+    """The first cycle without every drive's TPDO."""
+    return int(np.flatnonzero(tel["fresh_mask"] != 0b111)[0])
+
+
 # Where in the motion a TPDO loss starts decides the size of what follows (the arm's
 # acceleration over the hold, the encoders' quantisation at the return): measured over 15–17
 # starts from 0.6 to 1.4 s with either output smoother, the torque kick on the return spans
@@ -189,7 +194,7 @@ def test_tpdo_loss_is_held_within_budget_then_faults(cycles):
     ]
     result = _run(*faults, config=config)
     tel, truth = result.telemetry, result.truth
-    k0 = int(np.flatnonzero(tel["fresh_mask"] != 0b111)[0])  # the first cycle without TPDOs
+    k0 = _first_loss(tel)
     held = slice(k0, k0 + (hold if cycles is None else cycles))
     rows = np.searchsorted(truth["t"], tel["t"][held] - 1e-9)
     error = np.abs(tel["q"][held] - truth["q"][rows])
@@ -234,7 +239,7 @@ def test_readings_that_come_back_in_fault_are_not_read_as_motion(nodes):
         result = _run(*_all_drop(80, nodes, start), config=_hold_budget(50))
         fault = _only_fault(result, "tpdo_timeout")
         tel = result.telemetry
-        k0 = int(np.flatnonzero(tel["fresh_mask"] != 0b111)[0])
+        k0 = _first_loss(tel)
         assert np.all(tel["fresh_mask"][k0 + 80 :] == 0b111)  # back, in FAULT
         tau_hat, t = tel["tau_ext_hat"], tel["t"]
         assert np.abs(tau_hat[(t >= fault["t_s"]) & (t < t[k0 + 80])]).max() < 2.5, start
@@ -258,7 +263,7 @@ def test_a_long_tpdo_loss_in_free_motion_ends_without_a_false_collision(cycles):
         result = _run(*_all_drop(cycles, start_s=start), config=_hold_budget(50))
         assert result.metrics["faults"] == []
         tel = result.telemetry
-        k0 = int(np.flatnonzero(tel["fresh_mask"] != 0b111)[0])
+        k0 = _first_loss(tel)
         back = k0 + cycles
         assert np.all(tel["fresh_mask"][back:] == 0b111)
         tau_hat, tau_c = tel["tau_ext_hat"], tel["tau_c"]
@@ -319,7 +324,7 @@ def test_every_observer_kind_predicts_through_a_tpdo_loss(kind, velocity):
     result = _run(*faults, config=config)
     assert result.metrics["faults"] == []
     tel, truth = result.telemetry, result.truth
-    k0 = int(np.flatnonzero(tel["fresh_mask"] != 0b111)[0])
+    k0 = _first_loss(tel)
     held = slice(k0, k0 + 5)
     assert np.all(tel["fresh_mask"][held] == 0b100)  # joint 3 stays measured
     rows = np.searchsorted(truth["t"], tel["t"][held] - 1e-9)
