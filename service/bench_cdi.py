@@ -10,6 +10,9 @@ run holds many events. Figures (SPEC §3 / issue 4 goals):
   the event has its class), per class; detection delay median / p95 [ms];
 * false alarms per 10 minutes of free motion — the interaction runs' free stretches and a
   separate free-motion run including fast motion near the torque limits;
+* the delay split per class: onset → the detection gate's opening (τ̂_d above free motion's
+  level: what the signal allows) and the opening → the decision (what the classifier and the
+  diagnoser add), ``delay_split``;
 * CDI compute per cycle [µs] (features + forward pass + diagnoser; the daemon's ``diagnose``
   stage and a replay of the step alone);
 * the **baseline**: thresholds on the momentum-observer residual r (K_O = 100 s⁻¹, the way
@@ -167,13 +170,79 @@ def run_record(config: DaemonConfig, scenario: Any) -> dict[str, Any]:
         momentum=dataclasses.replace(MomentumConfig(), k_o=BASELINE_K_O),
     )
     residual = replay(make_observer(momentum, model, config.period_s), tel).tau_ext_hat
+    events = list(truth.get("events", []))
     return {
         "name": scenario.name,
         "t": tel["t"],
         "decision": tel["cdi_decision"],
         "residual": residual,
-        "events": list(truth.get("events", [])),
+        "events": events,
+        "gate_open_s": gate_openings(tel["t"], tel["tau_ext_hat"], events, _gate(config)),
         "metrics": result.metrics,
+    }
+
+
+def _gate(config: DaemonConfig) -> dict[str, Any] | None:
+    """The shipped model's detection gate (``runtime.CdiRuntime``), None when it is off."""
+    from safehrc.diagnosis.classifier import read_npz
+
+    if not config.cdi.enabled or not config.cdi.gate:
+        return None
+    _, meta = read_npz(config.resolve(config.cdi.model))
+    gate: dict[str, Any] | None = meta.get("gate")
+    return gate
+
+
+def gate_openings(
+    t: np.ndarray,
+    tau_ext_hat: np.ndarray,
+    events: Sequence[dict[str, Any]],
+    gate: dict[str, Any] | None,
+) -> list[float | None]:
+    """Per event, the first time in [onset, end] at which the runtime's detection gate is open
+    (some joint's |τ̂_d| peak over the last ``gate["window_ms"]`` above its level; the cycle's
+    own sample included, as ``CdiRuntime.update``) — None if it never opens, or without a
+    gate. Rows are cycles of period t[1] − t[0]."""
+    if gate is None or len(t) < 2:
+        return [None] * len(events)
+    width = max(1, round(float(gate["window_ms"]) * 1e-3 / float(t[1] - t[0])))
+    above = (np.abs(tau_ext_hat) > np.asarray(gate["level_nm"], dtype=np.float64)).any(axis=1)
+    # open at row k when some row in (k − width, k] is above: a running count over the window
+    count = np.convolve(above.astype(np.int64), np.ones(width, dtype=np.int64))[: len(t)]
+    is_open = count > 0
+    out: list[float | None] = []
+    for event in events:
+        during = np.flatnonzero((t >= float(event["onset_s"])) & (t <= float(event["end_s"])))
+        hits = during[is_open[during]]
+        out.append(float(t[hits[0]]) if hits.size else None)
+    return out
+
+
+def delay_split(
+    records: Sequence[dict[str, Any]], per_run: Sequence[dict[str, Any]]
+) -> dict[str, Any]:
+    """Per class, over the correctly identified events: onset → gate opening and opening →
+    decision [ms] (median / p95), from ``run_record``'s ``gate_open_s`` and ``cdi_metrics``."""
+    split: dict[str, dict[str, list[float]]] = {
+        k: {"to_gate": [], "gate_to_decision": []} for k in ("collision", "contact")
+    }
+    for record, metrics in zip(records, per_run, strict=True):
+        for opened, e in zip(record["gate_open_s"], metrics["events"], strict=True):
+            if opened is None or e["decision"] != e["truth"] or e["delay_ms"] is None:
+                continue
+            to_gate = (opened - e["t_s"]) * 1e3
+            split[e["truth"]]["to_gate"].append(to_gate)
+            split[e["truth"]]["gate_to_decision"].append(e["delay_ms"] - to_gate)
+
+    def stats(v: list[float]) -> dict[str, float | None]:
+        if not v:
+            return {"median": None, "p95": None}
+        median, p95 = float(np.median(v)), float(np.percentile(v, 95))
+        return {"median": round(median, 3), "p95": round(p95, 3)}
+
+    return {
+        kind: {"events": len(parts["to_gate"]), **{k: stats(v) for k, v in parts.items()}}
+        for kind, parts in split.items()
     }
 
 
@@ -301,6 +370,10 @@ def bench_cdi(
         "cdi": {
             "held_out": pooled(cdi_decide, held_out),
             "free_motion": pooled(cdi_decide, free),
+            "delay_split": delay_split(
+                held_out,
+                [cdi_metrics(r["t"], r["decision"], r["events"], period) for r in held_out],
+            ),
         },
         "baseline": {
             "levels": dataclasses.asdict(baseline),
@@ -455,6 +528,13 @@ def print_table(figures: dict[str, Any], log: Callable[[str], None]) -> None:
                 f"{per['as_contact']}, missed {per['missed']}; delay median "
                 f"{_fmt(per.get('delay_ms_median'))} / p95 {_fmt(per.get('delay_ms_p95'))} ms"
             )
+    for kind, per in figures["cdi"].get("delay_split", {}).items():
+        a, b = per["to_gate"], per["gate_to_decision"]
+        log(
+            f"CDI {kind}s ({per['events']} correct): onset → gate open median {_fmt(a['median'])}"
+            f" / p95 {_fmt(a['p95'])} ms, gate open → decision median {_fmt(b['median'])}"
+            f" / p95 {_fmt(b['p95'])} ms"
+        )
     up = figures["compute_us"]["update"]
     log(f"CDI compute per cycle (features + forward + diagnoser): p50 {up['p50_us']:.1f} µs, "
         f"p99 {up['p99_us']:.1f} µs ({figures['compute_us']['policy']})")  # fmt: skip

@@ -86,3 +86,54 @@ def test_the_baseline_tuned_within_an_alarm_budget_keeps_it():
     held, held_score = tune_baseline([run], period, alarm_budget=0.0)
     assert alarms(held)[0] == 0
     assert alarms(free)[0] > 0 and free_score > held_score
+
+
+def test_the_gate_opens_where_the_runtime_starts_classifying() -> None:
+    """bench cdi's delay split: gate_openings gives, per event, the first cycle the runtime's
+    detection gate lets through (CdiRuntime.gated False), and delay_split divides each correct
+    event's delay there."""
+    from safehrc.bench_cdi import delay_split, gate_openings
+    from safehrc.config import PROJECT_ROOT
+    from safehrc.diagnosis.classifier import read_npz
+    from safehrc.diagnosis.runtime import CdiRuntime
+
+    model = PROJECT_ROOT / "config/cdi_model.npz"
+    gate = read_npz(model)[1]["gate"]
+    level = np.asarray(gate["level_nm"])
+    t = np.arange(3000) * T
+    tau = np.zeros((len(t), 3))
+    tau[1000:1003, 1] = 1.5 * level[1]  # 3 samples above on joint 2
+    tau[1530:1600, 0] = np.linspace(0.0, 2.0 * level[0], 70)  # a ramp crossing the level
+    tau[2000:2100, 2] = 0.9 * level[2]  # below, a whole event
+    events = [
+        {"kind": "collision", "onset_s": 0.995, "end_s": 1.1},  # opens at 1.000 s
+        {"kind": "collision", "onset_s": 1.010, "end_s": 1.1},  # still open from the spike
+        {"kind": "contact", "onset_s": 1.030, "end_s": 1.9},  # closed at onset, opens mid-ramp
+        {"kind": "contact", "onset_s": 1.990, "end_s": 2.2},  # never opens
+    ]
+    opened = gate_openings(t, tau, events, gate)
+    first_above = 1530 + int(np.argmax(np.linspace(0.0, 2.0 * level[0], 70) > level[0]))
+    assert opened[0] == t[1000] and opened[1] == t[1010] and opened[3] is None
+    assert opened[2] == t[first_above]
+    assert gate_openings(t, tau, events, None) == [None] * 4
+    # the same rows as the runtime's gate (once its window is full)
+    rt = CdiRuntime.load(model, 3, T)
+    runtime_open = np.zeros(len(t), dtype=bool)
+    for k in range(len(t)):
+        rt.update(tau[k])
+        runtime_open[k] = rt.features.full and not rt.gated
+    for event, at in zip(events, opened, strict=True):
+        during = np.flatnonzero((t >= event["onset_s"]) & (t <= event["end_s"]))
+        hits = during[runtime_open[during]]
+        assert (float(t[hits[0]]) if hits.size else None) == at
+    # the split of a correct event's delay: 4 ms to the gate + the rest
+    d = np.full(t.shape, FREE, dtype=np.int8)
+    d[1004:1025] = COLLISION
+    d[int(first_above) + 2 : 1900] = CONTACT
+    record = {"gate_open_s": opened[:1] + opened[2:3]}
+    metrics = cdi_metrics(t, d, [events[0], events[2]], T)
+    split = delay_split([record], [metrics])
+    assert split["collision"]["events"] == 1
+    assert split["collision"]["to_gate"]["median"] == 5.0
+    assert split["collision"]["gate_to_decision"]["median"] == 4.0
+    assert split["contact"]["gate_to_decision"]["median"] == 2.0
