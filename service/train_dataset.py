@@ -20,8 +20,8 @@ motion) and cut fixed-length windows (Sec. 4.2.3). This builder does the same in
    observer in the loop) with ``reaction`` set to report (the arm keeps its task) and the
    CDI runtime off: the windows hold the daemon's ``tau_ext_hat``, never the ground truth.
 3. Windows (``cut_windows``), L = 300 samples (1 kHz), oldest first, ending at row e: per
-   event, with o the last row at or before its onset, e = o + b for b = 10, 20, …, 300 ms
-   (b = L is the training window, SPEC §3); free windows end anywhere ``--free-stride-ms``
+   event, with o the last row at or before its onset, e = o + b for b in ``BIASES_MS``
+   (2, 4, …, 58, 60, 70, …, 300 ms; b = L is the training window, SPEC §3); free windows end anywhere ``--free-stride-ms``
    apart where no event lies inside the window and the last event ended ≥ ``MARGIN_MS``
    before it, sampled to as many as the run's collision + contact b = L windows (ratio
    collision : contact : free ≈ 1 : 1 : 2); and the run's *hard* free windows on the same grid
@@ -68,8 +68,12 @@ if TYPE_CHECKING:
 
 WINDOW = 300
 """Window length L [samples] (Sec. 4.2.3: l = 300 ms at 1 kHz)."""
-BIASES_MS = tuple(range(10, WINDOW + 1, 10))
-"""Biases b [ms] written for every event (b = L is the training window)."""
+BIASES_MS = tuple(range(2, 60, 2)) + tuple(range(60, WINDOW + 1, 10))
+"""Biases b [ms] written for every event (b = L is the training window): every 2 ms up to
+60 ms, then every 10 ms. The runtime classifies every cycle and decides in the first tens of ms
+(a collision's first prediction at b ≈ 3–9 ms, a contact's at ≈ 40–130 ms); on the 10-ms grid
+that stretch held few windows the gate lets through (26 contact windows at b = 20–39 ms in
+the data set of 2026-12-21). Every b of the 10-ms grid is still in it."""
 MARGIN_MS = 50
 """Free windows end at least this long after the last event's end (the observer's tail)."""
 WARMUP_S = 0.0

@@ -62,8 +62,9 @@ def test_windows_sit_where_the_contract_says() -> None:
     assert part["counts"]["weak_events"] == 1
     for g in (0, 1, 3):
         assert sorted(bias[group == g]) == list(BIASES_MS)
-    assert sorted(bias[group == 4]) == list(range(10, 100, 10))  # the run ends at 19.999 s
-    assert part["counts"]["dropped"] == len(BIASES_MS) - 9
+    short = [b for b in BIASES_MS if b < 100]  # the run ends at 19.999 s
+    assert sorted(bias[group == 4]) == short
+    assert part["counts"]["dropped"] == len(BIASES_MS) - len(short)
     assert label[group == 0].tolist() == [COLLISION] * len(BIASES_MS)
     assert label[group == 1].tolist() == [CONTACT] * len(BIASES_MS)
     # free windows: as many as the b = L event windows (1 : 1 : 2), none touching an event

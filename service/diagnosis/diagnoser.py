@@ -2,9 +2,10 @@
 the classifier's last s predictions R = (r_1 … r_s), every cycle.
 
 Posterior, (4.4)–(4.5):   p(C | R, b) ∝ p(C) Π_j p(r_j | C, b_j),   κ* = argmax_C (4.6),
-ι = p(κ* | R, b). The likelihoods p(r | C, b) are rows of confusion matrices measured at biases
-b ∈ {10, 20, …, 300} ms (model file ``meta.diagnoser``; measured by the training on held-out
-predictions — never the dissertation's Tab. 4.3, SPEC erratum 5).
+ι = p(κ* | R, b). The likelihoods p(r | C, b) are rows of confusion matrices measured at the
+biases b of the data set (``meta.biases_ms``: every 2 ms to 60, then every 10 to 300; model
+file ``meta.diagnoser``; measured by the training on held-out predictions — never the
+dissertation's Tab. 4.3, SPEC erratum 5).
 
 Rule ``"vote"`` is Algorithm 1 (s = 5): collision if ≥ 4 of the s predictions are collision,
 else contact if ≥ 2 are contact, else free; its ι is the same posterior of the chosen class.

@@ -5,7 +5,7 @@ Steps, on a data set file of the CDI contract (``safehrc train dataset``):
 
 1. Features (``features.batch_features``) of every window. *Training windows* are the b = l
    event windows and the free windows, random and hard (SPEC §3; ``train_dataset``);
-   *b-windows* are the event windows at b = 10, 20, …, 300 ms.
+   *b-windows* are the event windows at the data set's biases (``meta.biases_ms``).
 2. Selection on the training split only (Sec. 4.3.2; ``selection``): Spearman correlation
    between the 18 n features and ReliefF importance (a small numpy ReliefF, ``selection.relieff``
    — skrebate's builds an N × N distance matrix, 6 GB at this size). X⁺ = all features, X* =
@@ -816,7 +816,7 @@ CLASS_SHARES = (0.25, 0.25, 0.5)
 def early_windows(ds: Dataset, gate: dict[str, Any], period_s: float) -> NDArray[np.bool_]:
     """Event windows at b < l that the runtime would classify: some joint's |τ̂_d| peak over
     the last ``gate["window_ms"]`` exceeds the gate's level (``runtime.CdiRuntime``). The
-    dissertation trains on b = l only (SPEC §3), so the first 10–150 ms of an event — where
+    dissertation trains on b = l only (SPEC §3), so the first 2–150 ms of an event — where
     the online diagnoser decides — are extrapolation for its classifier; with these windows
     it learns them (README "CDI": measured on replays of the tuning stream)."""
     width = max(1, round(float(gate["window_ms"]) * 1e-3 / period_s))
