@@ -19,20 +19,20 @@ motion) and cut fixed-length windows (Sec. 4.2.3). This builder does the same in
 2. Each run goes through ``run_simulation`` (the daemon's whole pipeline, lockstep, the
    observer in the loop) with ``reaction`` set to report (the arm keeps its task) and the
    CDI runtime off: the windows hold the daemon's ``tau_ext_hat``, never the ground truth.
-3. Windows (``cut_windows``), L = 300 samples (1 kHz), oldest first, ending at row e: per
-   event, with o the last row at or before its onset, e = o + b for b in ``BIASES_MS``
-   (2, 4, …, 58, 60, 70, …, 300 ms; b = L is the training window, SPEC §3); free windows end anywhere ``--free-stride-ms``
-   apart where no event lies inside the window and the last event ended ≥ ``MARGIN_MS``
-   before it, sampled to as many as the run's collision + contact b = L windows (ratio
-   collision : contact : free ≈ 1 : 1 : 2); and the run's *hard* free windows on the same grid
-   (``hard`` = 1): the ``HARD_FREE_SHARE`` of candidates whose last ``HARD_FREE_PEAK_MS``
+3. Windows (``cut_windows``), L = 300 samples (1 kHz), oldest first, ending at row e: per event,
+   with o the last row at or before its onset, e = o + b for b in ``BIASES_MS`` (2, 4, …, 58,
+   60, 70, …, 300 ms; b = L is the training window, SPEC §3); free windows end anywhere
+   ``--free-stride-ms`` apart where no event lies inside the window and the last event ended ≥
+   ``MARGIN_MS`` before it, sampled to as many as the run's collision + contact b = L windows
+   (ratio collision : contact : free ≈ 1 : 1 : 2); and the run's *hard* free windows on the same
+   grid (``hard`` = 1): the ``HARD_FREE_SHARE`` of candidates whose last ``HARD_FREE_PEAK_MS``
    reach highest above the run's typical free level (max over joints of the recent |τ̂_d| peak
    over that joint's median peak) — fast moves against model error and friction, the free
-   windows the runtime's detection gate lets through to the classifier. A window that is not
-   all NOMINAL, or starts in the run's first ``WARMUP_S`` (0 by default), is dropped (counted
-   in meta); so is every window of an event no joint felt (largest |τ_d| < ``MIN_PEAK_NM``,
-   e.g. a force along a link), as the dissertation dropped "unrecognizable pHRI waveforms"
-   (Sec. 4.2.3).
+   windows the runtime's detection gate lets through to the classifier. A window that is not all
+   NOMINAL, or starts in the run's first ``WARMUP_S`` (0 by default), is dropped (counted in
+   meta); so is every window of an event no joint felt (largest |τ_d| < ``MIN_PEAK_NM``, e.g. a
+   force along a link), as the dissertation dropped "unrecognizable pHRI waveforms" (Sec.
+   4.2.3).
 4. Groups: one id per event (all its windows) and per free stretch between events; the 3:1
    train/test split is drawn per class over groups with ``--seed``, so no group is split.
 
