@@ -200,13 +200,16 @@ def gate_openings(
     gate: dict[str, Any] | None,
 ) -> list[float | None]:
     """Per event, the first time in [onset, end] at which the runtime's detection gate is open
-    (some joint's |τ̂_d| peak over the last ``gate["window_ms"]`` above its level; the cycle's
-    own sample included, as ``CdiRuntime.update``) — None if it never opens, or without a
-    gate. Rows are cycles of period t[1] − t[0]."""
+    (some joint's |τ̂_d| peak over the last ``gate["window_ms"]`` above its level, NaN counting
+    as open; the cycle's own sample included, as ``CdiRuntime.update``) — None if it never
+    opens, or without a gate. Rows are consecutive cycles of period t[1] − t[0]. The runtime
+    also waits for a full feature window (after its start and after an operator reset); the
+    bench's runs have neither near an event (events from 1.5 s on, reactions report)."""
     if gate is None or len(t) < 2:
         return [None] * len(events)
     width = max(1, round(float(gate["window_ms"]) * 1e-3 / float(t[1] - t[0])))
-    above = (np.abs(tau_ext_hat) > np.asarray(gate["level_nm"], dtype=np.float64)).any(axis=1)
+    level = np.asarray(gate["level_nm"], dtype=np.float64)
+    above = (~(np.abs(tau_ext_hat) <= level)).any(axis=1)  # the runtime's "not quiet"
     # open at row k when some row in (k − width, k] is above: a running count over the window
     count = np.convolve(above.astype(np.int64), np.ones(width, dtype=np.int64))[: len(t)]
     is_open = count > 0

@@ -70,9 +70,10 @@ WINDOW = 300
 """Window length L [samples] (Sec. 4.2.3: l = 300 ms at 1 kHz)."""
 BIASES_MS = tuple(range(2, 60, 2)) + tuple(range(60, WINDOW + 1, 10))
 """Biases b [ms] written for every event (b = L is the training window): every 2 ms up to
-60 ms, then every 10 ms. The runtime classifies every cycle and decides in the first tens of ms
-(a collision's first prediction at b ≈ 3–9 ms, a contact's at ≈ 40–130 ms); on the 10-ms grid
-that stretch held few windows the gate lets through (26 contact windows at b = 20–39 ms in
+60 ms, then every 10 ms. The runtime classifies every cycle and decides within 1–3 ms of the
+detection gate's opening (a collision's at b ≈ 3–10 ms, a contact's at a median 130 ms, some
+at 20–50 ms: ``safehrc bench cdi``'s delay split); on the 10-ms grid the early stretch held few
+windows the gate lets through (26 contact windows at b = 20–39 ms in
 the data set of 2026-12-21). Every b of the 10-ms grid is still in it."""
 MARGIN_MS = 50
 """Free windows end at least this long after the last event's end (the observer's tail)."""

@@ -110,12 +110,18 @@ def test_the_gate_opens_where_the_runtime_starts_classifying() -> None:
         {"kind": "collision", "onset_s": 1.010, "end_s": 1.1},  # still open from the spike
         {"kind": "contact", "onset_s": 1.030, "end_s": 1.9},  # closed at onset, opens mid-ramp
         {"kind": "contact", "onset_s": 1.990, "end_s": 2.2},  # never opens
+        {"kind": "collision", "onset_s": 1.021, "end_s": 1.025},  # the spike's last open row
+        {"kind": "collision", "onset_s": 1.022, "end_s": 1.025},  # 20 rows on: closed
     ]
     opened = gate_openings(t, tau, events, gate)
     first_above = 1530 + int(np.argmax(np.linspace(0.0, 2.0 * level[0], 70) > level[0]))
     assert opened[0] == t[1000] and opened[1] == t[1010] and opened[3] is None
     assert opened[2] == t[first_above]
-    assert gate_openings(t, tau, events, None) == [None] * 4
+    assert opened[4] == t[1021] and opened[5] is None  # the window is exactly 20 rows
+    tau_nan = tau.copy()
+    tau_nan[2050, 2] = np.nan  # not quiet, as the runtime says
+    assert gate_openings(t, tau_nan, events, gate)[3] == t[2050]
+    assert gate_openings(t, tau, events, None) == [None] * 6
     # the same rows as the runtime's gate (once its window is full)
     rt = CdiRuntime.load(model, 3, T)
     runtime_open = np.zeros(len(t), dtype=bool)
@@ -126,7 +132,7 @@ def test_the_gate_opens_where_the_runtime_starts_classifying() -> None:
         during = np.flatnonzero((t >= event["onset_s"]) & (t <= event["end_s"]))
         hits = during[runtime_open[during]]
         assert (float(t[hits[0]]) if hits.size else None) == at
-    # the split of a correct event's delay: 4 ms to the gate + the rest
+    # the split of a correct event's delay: 5 ms to the gate + the rest
     d = np.full(t.shape, FREE, dtype=np.int8)
     d[1004:1025] = COLLISION
     d[int(first_above) + 2 : 1900] = CONTACT

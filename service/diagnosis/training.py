@@ -816,7 +816,7 @@ CLASS_SHARES = (0.25, 0.25, 0.5)
 def early_windows(ds: Dataset, gate: dict[str, Any], period_s: float) -> NDArray[np.bool_]:
     """Event windows at b < l that the runtime would classify: some joint's |τ̂_d| peak over
     the last ``gate["window_ms"]`` exceeds the gate's level (``runtime.CdiRuntime``). The
-    dissertation trains on b = l only (SPEC §3), so the first 2–150 ms of an event — where
+    dissertation trains on b = l only (SPEC §3), so an event's first ms above the gate — where
     the online diagnoser decides — are extrapolation for its classifier; with these windows
     it learns them (README "CDI": measured on replays of the tuning stream)."""
     width = max(1, round(float(gate["window_ms"]) * 1e-3 / period_s))
