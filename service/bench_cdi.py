@@ -12,7 +12,9 @@ run holds many events. Figures (SPEC §3 / issue 4 goals):
   separate free-motion run including fast motion near the torque limits;
 * the delay split per class: onset → the detection gate's opening (τ̂_d above free motion's
   level: what the signal allows) and the opening → the decision (what the classifier and the
-  diagnoser add), ``delay_split``;
+  diagnoser add), ``delay_split``; and what an ideal sensor would allow: the time until an
+  event's *true* external torque first reaches a threshold (``IDEAL_LEVELS_NM``, no noise, no
+  observer), ``ideal_delays``;
 * CDI compute per cycle [µs] (features + forward pass + diagnoser; the daemon's ``diagnose``
   stage and a replay of the step alone);
 * the **baseline**: thresholds on the momentum-observer residual r (K_O = 100 s⁻¹, the way
@@ -44,6 +46,9 @@ from safehrc.metrics import CDI_AFTER_S, align, cdi_metrics
 
 COLLISION, CONTACT, FREE = 0, 1, 2
 BASELINE_K_O = 100.0
+IDEAL_LEVELS_NM = (0.25, 0.5, 1.0, 2.0)
+"""Thresholds [N·m] of the ideal-sensor bound (``ideal_delays``): from far below the detection
+gate's ≈ 1.6–2.1 N·m up to it."""
 CONTACT_FACTORS = (1.0, 1.25, 1.5, 2.0, 3.0)
 COLLISION_FACTORS = (2.0, 3.0, 4.0, 6.0, 8.0, 12.0)
 DWELL_MS = (0, 10, 20, 40, 80)
@@ -161,8 +166,9 @@ def run_record(config: DaemonConfig, scenario: Any) -> dict[str, Any]:
 
     result = run_simulation(config, scenario, None, plots=False)
     tel, truth = result.telemetry, result.truth
-    i_d, _ = align(tel, truth, config.period_s)
+    i_d, i_t = align(tel, truth, config.period_s)
     tel = {k: v[i_d] for k, v in tel.items()}
+    t_true, tau_true = np.asarray(truth["t"])[i_t], np.asarray(truth["tau_ext"])[i_t]
     model = load_robot_model(_robot_spec(config), config.base_dir)
     momentum = dataclasses.replace(
         config.observer,
@@ -178,6 +184,10 @@ def run_record(config: DaemonConfig, scenario: Any) -> dict[str, Any]:
         "residual": residual,
         "events": events,
         "gate_open_s": gate_openings(tel["t"], tel["tau_ext_hat"], events, _gate(config)),
+        "ideal_reach_s": {
+            level: gate_openings(t_true, tau_true, events, _threshold(level, tau_true.shape[1]))
+            for level in IDEAL_LEVELS_NM
+        },
         "metrics": result.metrics,
     }
 
@@ -191,6 +201,12 @@ def _gate(config: DaemonConfig) -> dict[str, Any] | None:
     _, meta = read_npz(config.resolve(config.cdi.model))
     gate: dict[str, Any] | None = meta.get("gate")
     return gate
+
+
+def _threshold(level_nm: float, n_joints: int) -> dict[str, Any]:
+    """A one-cycle "gate" at ``level_nm`` on every joint: ``gate_openings`` then gives the first
+    row at which some joint's signal reaches the level."""
+    return {"window_ms": 1e-9, "level_nm": [level_nm] * n_joints}
 
 
 def gate_openings(
@@ -247,6 +263,38 @@ def delay_split(
         kind: {"events": len(parts["to_gate"]), **{k: stats(v) for k, v in parts.items()}}
         for kind, parts in split.items()
     }
+
+
+def ideal_delays(records: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """Per threshold and class, over all events: onset → the true external torque first reaching
+    the threshold on some joint [ms] (median / p95, the share of the events within 20 and 40 ms,
+    how many never reach it), from ``run_record``'s ``ideal_reach_s`` — a bound no sensor with
+    that threshold beats (a smooth contact needs this long to rise)."""
+
+    def summary(delays: list[float], never: int) -> dict[str, Any]:
+        n = len(delays) + never
+        return {
+            "events": n,
+            "never": never,
+            "median_ms": round(float(np.median(delays)), 3) if delays else None,
+            "p95_ms": round(float(np.percentile(delays, 95)), 3) if delays else None,
+            "within_20ms": round(sum(d <= 20.0 for d in delays) / n, 4) if n else None,
+            "within_40ms": round(sum(d <= 40.0 for d in delays) / n, 4) if n else None,
+        }
+
+    out: dict[str, Any] = {}
+    for level in IDEAL_LEVELS_NM:
+        delays: dict[str, list[float]] = {"collision": [], "contact": []}
+        never = {"collision": 0, "contact": 0}
+        for record in records:
+            reached_at = record["ideal_reach_s"][level]
+            for reached, event in zip(reached_at, record["events"], strict=True):
+                if reached is None:
+                    never[event["kind"]] += 1
+                else:
+                    delays[event["kind"]].append((reached - float(event["onset_s"])) * 1e3)
+        out[f"{level:g}"] = {kind: summary(v, never[kind]) for kind, v in delays.items()}
+    return out
 
 
 def _robot_spec(config: DaemonConfig) -> str | dict[str, str]:
@@ -377,6 +425,7 @@ def bench_cdi(
                 held_out,
                 [cdi_metrics(r["t"], r["decision"], r["events"], period) for r in held_out],
             ),
+            "ideal_delays": ideal_delays(held_out),
         },
         "baseline": {
             "levels": dataclasses.asdict(baseline),
@@ -537,6 +586,13 @@ def print_table(figures: dict[str, Any], log: Callable[[str], None]) -> None:
             f"CDI {kind}s ({per['events']} correct): onset → gate open median {_fmt(a['median'])}"
             f" / p95 {_fmt(a['p95'])} ms, gate open → decision median {_fmt(b['median'])}"
             f" / p95 {_fmt(b['p95'])} ms"
+        )
+    for level, per in figures["cdi"].get("ideal_delays", {}).items():
+        k = per["contact"]
+        log(
+            f"ideal sensor at {level} N·m: contacts reach it after median {_fmt(k['median_ms'])}"
+            f" / p95 {_fmt(k['p95_ms'])} ms, {100 * (k['within_40ms'] or 0):.0f} % within 40 ms"
+            f" ({k['never']} never)"
         )
     up = figures["compute_us"]["update"]
     log(f"CDI compute per cycle (features + forward + diagnoser): p50 {up['p50_us']:.1f} µs, "

@@ -143,3 +143,33 @@ def test_the_gate_opens_where_the_runtime_starts_classifying() -> None:
     assert split["collision"]["to_gate"]["median"] == 5.0
     assert split["collision"]["gate_to_decision"]["median"] == 4.0
     assert split["contact"]["gate_to_decision"]["median"] == 2.0
+
+
+def test_the_ideal_sensor_bound_is_when_the_true_torque_reaches_each_level() -> None:
+    """bench cdi's ideal_delays: per level, onset → the first row where some joint's true
+    external torque reaches it (a raised-cosine rise of 200 ms to 4 N·m reaches 1 N·m at
+    200/π · acos(0.5) ≈ 66.7 ms), the share within 40 ms, and events that never reach it."""
+    from safehrc.bench_cdi import IDEAL_LEVELS_NM, _threshold, gate_openings, ideal_delays
+
+    t = np.arange(4000) * T
+    tau = np.zeros((len(t), 2))
+    rise = 0.5 * (1.0 - np.cos(np.pi * np.arange(1, 201) / 200))
+    tau[1001:1201, 1] = -4.0 * rise  # a contact from 1.000 s, sign does not matter
+    tau[3001:3004, 0] = 0.3  # a collision that never reaches 0.5 N·m
+    events = [
+        {"kind": "contact", "onset_s": 1.0, "end_s": 1.5},
+        {"kind": "collision", "onset_s": 3.0, "end_s": 3.05},
+    ]
+    reach = {lv: gate_openings(t, tau, events, _threshold(lv, 2)) for lv in IDEAL_LEVELS_NM}
+    out = ideal_delays([{"events": events, "ideal_reach_s": reach}])
+    expected = {lv: 1 + int(np.argmax(4.0 * rise >= lv)) for lv in IDEAL_LEVELS_NM}
+    assert expected[1.0] == 67
+    for lv in IDEAL_LEVELS_NM:
+        contact = out[f"{lv:g}"]["contact"]
+        assert contact["median_ms"] == expected[lv] and contact["never"] == 0
+        assert contact["within_40ms"] == (1.0 if expected[lv] <= 40 else 0.0)
+    assert out["0.25"]["collision"]["median_ms"] == 1.0
+    assert out["0.5"]["collision"] == {
+        "events": 1, "never": 1, "median_ms": None, "p95_ms": None,
+        "within_20ms": 0.0, "within_40ms": 0.0,
+    }  # fmt: skip
