@@ -42,9 +42,9 @@ import numpy as np
 
 from safehrc.bench import machine_info
 from safehrc.config import DaemonConfig, MomentumConfig, ReactionConfig
+from safehrc.diagnosis import COLLISION, CONTACT, FREE, gate_rows
 from safehrc.metrics import CDI_AFTER_S, align, cdi_metrics
 
-COLLISION, CONTACT, FREE = 0, 1, 2
 BASELINE_K_O = 100.0
 IDEAL_LEVELS_NM = (0.25, 0.5, 1.0, 2.0)
 """Thresholds [N·m] of the ideal-sensor bound (``ideal_delays``): from far below the detection
@@ -223,7 +223,7 @@ def gate_openings(
     bench's runs have neither near an event (events from 1.5 s on, reactions report)."""
     if gate is None or len(t) < 2:
         return [None] * len(events)
-    width = max(1, round(float(gate["window_ms"]) * 1e-3 / float(t[1] - t[0])))
+    width = gate_rows(gate["window_ms"], float(t[1] - t[0]))
     level = np.asarray(gate["level_nm"], dtype=np.float64)
     above = (~(np.abs(tau_ext_hat) <= level)).any(axis=1)  # the runtime's "not quiet"
     # open at row k when some row in (k − width, k] is above: a running count over the window
@@ -414,17 +414,15 @@ def bench_cdi(
     base_decide = lambda r: baseline.decide(r["residual"], period)  # noqa: E731
     compute = bench_cdi_compute(cfg)
     stage = [r["metrics"]["loop"]["stages_us"].get("diagnose", {}) for r in held_out]
+    held_metrics = [cdi_metrics(r["t"], r["decision"], r["events"], period) for r in held_out]
     figures: dict[str, Any] = {
         "machine": machine_info(),
         "model": str(cfg.resolve(cfg.cdi.model)),
         "model_offline": offline_figures(cfg.resolve(cfg.cdi.model)),
         "cdi": {
-            "held_out": pooled(cdi_decide, held_out),
+            "held_out": aggregate(held_metrics, period),
             "free_motion": pooled(cdi_decide, free),
-            "delay_split": delay_split(
-                held_out,
-                [cdi_metrics(r["t"], r["decision"], r["events"], period) for r in held_out],
-            ),
+            "delay_split": delay_split(held_out, held_metrics),
             "ideal_delays": ideal_delays(held_out),
         },
         "baseline": {

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from safehrc.config import PROJECT_ROOT, LinearConstraint, load_config
+from safehrc.diagnosis import FREE
 from safehrc.sim_plant.scenario import DisturbanceSpec, FaultSpec, load_scenario
 from safehrc.simulate import SimResult, run_simulation
 
@@ -277,7 +278,7 @@ def test_a_long_tpdo_loss_in_free_motion_ends_without_a_false_collision(cycles):
         free_steps.append(np.abs(np.diff(tau_c[free], axis=0)).max(axis=0))
         modes = [m["to"] for m in result.metrics["reaction"]["mode_changes"]]
         assert modes == ["NOMINAL", "STOPPING"], start
-        assert np.all(tel["cdi_decision"][k0:] == 2), start  # 2: free
+        assert np.all(tel["cdi_decision"][k0:] == FREE), start
     # typically within half a N·m (ten of the drive's torque quanta) of the same start's
     # largest step in free motion
     assert np.all(np.median(np.array(kicks) - np.array(free_steps), axis=0) < 0.5)

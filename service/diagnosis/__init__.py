@@ -12,3 +12,9 @@ CLASSES: tuple[str, ...] = ("collision", "contact", "free")
 """Class names in code order (CDI contract); never rely on the dissertation's ±1 codes."""
 
 COLLISION, CONTACT, FREE = 0, 1, 2
+
+
+def gate_rows(window_ms: float, period_s: float) -> int:
+    """Cycles in the detection gate's window of ``window_ms`` at period T — at least one, the
+    cycle's own sample (``runtime.CdiRuntime``, ``training``, ``bench_cdi`` share it)."""
+    return max(1, round(float(window_ms) * 1e-3 / float(period_s)))

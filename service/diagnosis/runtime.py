@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from safehrc.diagnosis import CLASSES, COLLISION, CONTACT, FREE
+from safehrc.diagnosis import CLASSES, COLLISION, CONTACT, FREE, gate_rows
 from safehrc.diagnosis.classifier import MODEL_VERSION, ForwardPass, read_npz
 from safehrc.diagnosis.diagnoser import DiagnoserModel, OnlineDiagnoser, Rule
 from safehrc.diagnosis.features import IncrementalFeatures, parse_feature
@@ -55,7 +55,7 @@ class CdiRuntime:
         self.invalid_input = False
         """True if τ̂_d was not finite this cycle (the prediction is then FREE)."""
         gate = meta.get("gate") if use_gate else None
-        width = round(gate["window_ms"] * 1e-3 / float(meta["period_s"])) if gate else 0
+        width = gate_rows(gate["window_ms"], meta["period_s"]) if gate else 0
         self._gate_width = min(width, features.window)
         self._gate_level = np.asarray(gate["level_nm"], dtype=np.float64) if gate else None
         self._gate_abs = np.zeros((features.n_joints, max(1, self._gate_width)))

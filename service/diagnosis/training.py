@@ -53,7 +53,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from safehrc.diagnosis import CLASSES, COLLISION, CONTACT, FREE
+from safehrc.diagnosis import CLASSES, COLLISION, CONTACT, FREE, gate_rows
 from safehrc.errors import ConfigError
 
 FAMILIES = ("lda", "knn", "svm", "mlp")
@@ -702,7 +702,7 @@ def detection_gate(ds: Dataset, period_s: float, *, uniform_only: bool = False) 
     ``uniform_only``: leave out the data set's corner runs (``train_dataset.corner_plans``, the
     last ``meta["corner_runs"]`` runs): they hold the box's worst model error, which would
     lift the quantile to their level; their windows still train the classifier."""
-    width = max(1, round(GATE_WINDOW_MS * 1e-3 / period_s))
+    width = gate_rows(GATE_WINDOW_MS, period_s)
     free = (ds.label == FREE) & (ds.split == 0) & ~ds.hard_free  # a quantile of free motion
     corners = int(ds.meta.get("corner_runs", 0)) if uniform_only else 0
     if corners:
@@ -819,7 +819,7 @@ def early_windows(ds: Dataset, gate: dict[str, Any], period_s: float) -> NDArray
     dissertation trains on b = l only (SPEC §3), so an event's first ms above the gate — where
     the online diagnoser decides — are extrapolation for its classifier; with these windows
     it learns them (README "CDI": measured on replays of the tuning stream)."""
-    width = max(1, round(float(gate["window_ms"]) * 1e-3 / period_s))
+    width = gate_rows(gate["window_ms"], period_s)
     level = np.asarray(gate["level_nm"], dtype=np.float32)
     peak = np.abs(ds.windows[:, -width:, :]).max(axis=1)
     visible = (peak > level).any(axis=1)
