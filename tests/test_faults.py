@@ -12,6 +12,7 @@ import pytest
 
 from safehrc.config import PROJECT_ROOT, LinearConstraint, load_config
 from safehrc.diagnosis import FREE
+from safehrc.runtime.daemon import Mode
 from safehrc.sim_plant.scenario import DisturbanceSpec, FaultSpec, load_scenario
 from safehrc.simulate import SimResult, run_simulation
 
@@ -178,6 +179,60 @@ def test_non_finite_estimate_faults_in_the_same_cycle(monkeypatch: pytest.Monkey
     result = _run()
     fault = _only_fault(result, "non_finite")
     assert abs(fault["t_s"] - 799 * T) <= T
+    _assert_safe_after(result, fault["t_s"])
+
+
+def _start_run(faults: tuple[FaultSpec, ...], config=CONFIG) -> SimResult:
+    """The first 0.3 s of BASE (the arm starts moving at q̇_d(0)) with ``faults``."""
+    scenario = dataclasses.replace(BASE, duration_s=0.3, faults=faults)
+    return run_simulation(config, scenario, None, plots=False)
+
+
+@pytest.mark.parametrize(
+    "first, lost", [(1, 1), (1, 2), (2, 2), (2, 3)], ids=["none-1", "none-2", "one-2", "one-3"]
+)
+def test_the_observer_starts_on_two_consecutive_readings(first, lost):
+    """Every drive's TPDOs lost for ``lost`` cycles from cycle ``first`` at the start (budget 3):
+    before the estimator's second reading. It starts on the first two consecutive cycles with
+    every reading and the arm is NOMINAL only after them: the start is as calm as one without
+    the loss. Started on the first two cycles whatever they held, a loss after the first
+    reading (one-2) gave x̂2 = 0 for the moving arm, carried on by the prediction, and the
+    encoders' return read its speed as a disturbance: τ̂_d 218 N·m and a 45 N·m command."""
+    calm = _start_run(())
+    faults = tuple(
+        FaultSpec(kind="drop_tpdo", node=n, start_s=first * T, duration_s=lost * T)
+        for n in (1, 2, 3)
+    )
+    result = _start_run(faults)
+    assert result.metrics["faults"] == []
+    tel = result.telemetry
+    every = tel["fresh_mask"] == 0b111
+    row = first - 1  # the telemetry's row of SYNC cycle ``first`` (row 0: the first SYNC)
+    assert not every[row : row + lost].any() and every[row + lost]
+    nominal = int(np.flatnonzero(tel["mode"] == int(Mode.NOMINAL))[0])
+    pairs = np.flatnonzero(every[1:] & every[:-1])  # k: rows k and k + 1 both with every TPDO
+    assert pairs[0] >= row + lost and nominal > pairs[0] + 1
+    for key in ("tau_c", "tau_ext_hat"):
+        peak, calm_peak = np.abs(tel[key]).max(), np.abs(calm.telemetry[key]).max()
+        assert peak < calm_peak + 0.5, (key, peak, calm_peak)
+
+
+def test_no_two_consecutive_readings_within_the_enable_timeout_is_a_fault():
+    """Every other TPDO of drive 2 lost from the start (each loss within the budget of 3): the
+    estimator never gets its two consecutive readings, so the arm never leaves ENABLING and
+    the enable timeout faults — rather than control on a velocity of unknown age."""
+    timeout = 0.05
+    config = dataclasses.replace(
+        CONFIG, drives=dataclasses.replace(CONFIG.drives, enable_timeout_s=timeout)
+    )
+    faults = tuple(
+        FaultSpec(kind="drop_tpdo", node=2, start_s=k * T, duration_s=T)
+        for k in range(1, round(2 * timeout / T), 2)
+    )
+    result = _start_run(faults, config)
+    fault = _only_fault(result, "enable_timeout")
+    assert "two consecutive cycles" in fault["message"]
+    assert int(Mode.NOMINAL) not in result.telemetry["mode"].tolist()
     _assert_safe_after(result, fault["t_s"])
 
 

@@ -108,6 +108,8 @@ class Daemon:
         # would look like an interaction, so the CDI window starts filling after it.
         self._cdi_warmup_cycles = round(CDI_WARMUP_S / config.period_s)
         self._estimated_cycles = 0
+        self._estimator_started = False
+        self._first_reading: tuple[np.ndarray, np.ndarray] | None = None  # (q, τ) awaiting its pair
         self._q_now = np.zeros(n)
         self.torque_limit = np.array([j.torque_limit_nm for j in config.joints])
         self.tau_c = np.zeros(n)
@@ -243,9 +245,11 @@ class Daemon:
         self._estimated_cycles += 1
         link = self.link
         everyone = bool(link.fresh.all())
+        if not self._estimator_started:
+            self._start_estimator(q_held, tau_applied, everyone)
+            return q_held
         if (
             everyone
-            or self._estimated_cycles <= 2  # an estimator starts on measurements
             # Beyond the budget (this cycle faults) and in FAULT the arm is quick-stopped:
             # the model carried on alone would drift without bound (τ = 0, d̂ held) and an
             # operator reset would resume from there; the newest samples stay near the arm.
@@ -259,6 +263,29 @@ class Daemon:
         np.copyto(self._q_used, q_held)
         np.copyto(self._q_used, predicted, where=~link.fresh)
         return self._q_used
+
+    def _start_estimator(self, q: np.ndarray, tau_applied: np.ndarray, everyone: bool) -> None:
+        """Start the estimator on two readings one period apart — every drive's TPDO in this
+        cycle and in the one before: x̂(0) and the first difference. A cycle without them
+        starts the wait again; the drives are not NOMINAL before (``_step_enabling``).
+
+        Started on the first two cycles whatever they held, a realtime run whose TPDOs came
+        late at the start took a held sample for the second reading: x̂2 = 0 for an arm moving
+        at 0.5 rad/s, carried on by the next held cycles' prediction, whose gap the encoders'
+        return read as a 467 rad/s² disturbance — τ̂_d 250 N·m at 7 ms, fed forward into a
+        −60 N·m command (2026-12-21, the plant's process on a loaded machine)."""
+        if not everyone:
+            self._first_reading = None
+            self._estimated_cycles = 0  # the CDI's warm-up counts from the start's readings
+            return
+        if self._first_reading is None:
+            self._first_reading = (q.copy(), tau_applied.copy())
+            return
+        q0, tau0 = self._first_reading
+        self.estimator.update(q0, tau0)
+        self.estimator.update(q, tau_applied)
+        self._first_reading = None
+        self._estimator_started = True
 
     def _control(self, q: np.ndarray, dq_hat: np.ndarray) -> np.ndarray:
         """Mode machine + reference + controller + sanitize; returns τ_c [N·m] (n,)."""
@@ -308,9 +335,15 @@ class Daemon:
             done = self.link.step_state_machine(cia402.State402.OPERATION_ENABLED)
         except Cia402Error as exc:
             return Fault("enable_failed", str(exc))
-        if done:
+        if done and self._estimator_started:
             self._set_mode(Mode.NOMINAL)
         elif self._enabling_cycles > self._enable_deadline_cycles:
+            if done:
+                return Fault(
+                    "enable_timeout",
+                    "drives OPERATION ENABLED, but no two consecutive cycles with every "
+                    "drive's TPDO to start the estimator on",
+                )
             states = ", ".join(s.value for s in self.link.state)
             return Fault("enable_timeout", f"drives not OPERATION ENABLED in time ({states})")
         return None
