@@ -2,13 +2,15 @@
 inside a private network namespace (DESIGN.md, Transports 2): the arm tracks; late frames are
 counted, not mistaken for lost ones; loop overruns and latency percentiles are reported.
 
-No timing assertions (the machine is shared): the figures are printed for the record.
+No timing assertions (the machine is shared): the figures are printed for the record, and a
+run the machine could not pace (a timing fault, tests/realtime.py) is rerun.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,9 +19,10 @@ from safehrc.bench import two_process_run
 from safehrc.bench_cdi import report_only
 from safehrc.config import PROJECT_ROOT, load_config
 from safehrc.control.trajectory import Trajectory
+from tests.realtime import lost_pace, paced_attempts
 from tests.transport import netns_unavailable_reason, skip_or_fail
 
-pytestmark = [pytest.mark.netns, pytest.mark.timeout(240)]
+pytestmark = [pytest.mark.netns, pytest.mark.timeout(600)]
 
 SECONDS = 6.0
 
@@ -38,28 +41,35 @@ def test_plant_and_daemon_processes_track_in_realtime(tmp_path):
     )
     # the CDI runs (its cost is in the loop) but only reports: a false alarm on a loaded
     # machine would stop the arm, and this test is about tracking over the transport
-    summary = two_process_run(report_only(config), SECONDS, tmp_path, print)
-    print(
-        json.dumps(
-            {
-                k: summary["loop"][k]
-                for k in ("compute_us", "wake_latency_us", "overruns", "skipped_slots", "cycles")
-            }
-        )
-    )
-    assert summary["exit_code"] == 0 and summary["mode"] == "NOMINAL", summary["mode"]
-    loop = summary["loop"]
-    assert loop["cycles"] >= 0.8 * SECONDS * config.loop.rate_hz
-    assert loop["compute_us"]["count"] == loop["cycles"]
+    summaries: dict[Path, dict] = {}
+
+    def attempt(out: Path) -> str | None:
+        summary = two_process_run(report_only(config), SECONDS, out, print)
+        loop = summary["loop"]
+        print(json.dumps({k: loop[k] for k in ("compute_us", "wake_latency_us", "overruns",
+                                                "skipped_slots", "cycles")}))  # fmt: skip
+        assert loop["cycles"] >= 0.8 * SECONDS * config.loop.rate_hz
+        assert loop["compute_us"]["count"] == loop["cycles"]
+        for d in summary["drives"]:
+            # every SYNC is accounted for, paced or not: answered in its cycle (fresh) or not
+            # (missing); the plant process loses no TPDO on loopback
+            assert d["tpdo_fresh"] + d["tpdo_missing"] == loop["cycles"]
+            assert d["tpdo_lost"] == 0
+            assert d["heartbeats"] > 0
+        summaries[out] = summary
+        if summary["exit_code"] == 0 and summary["mode"] == "NOMINAL":
+            return None
+        reason = lost_pace(out)
+        assert reason is not None, (summary["mode"], summary["faults"])
+        return reason
+
+    out = paced_attempts(attempt, tmp_path)
+    summary = summaries[out]
     drives = summary["drives"]
     for d in drives:
-        # every SYNC is accounted for: answered in its cycle (fresh) or not (missing); the
-        # plant process loses no TPDO on loopback, so every missing one arrives late — but
-        # the last few before the shutdown — and none is taken for a later cycle's reading
-        assert d["tpdo_fresh"] + d["tpdo_missing"] == loop["cycles"]
-        assert d["tpdo_lost"] == 0
+        # kept pace: every missing TPDO arrives late — but the last few before the shutdown —
+        # and none is taken for a later cycle's reading
         assert 0 <= d["tpdo_missing"] - d["tpdo_late"] <= 5
-        assert d["heartbeats"] > 0
     print(
         "late TPDOs per drive:",
         [d["tpdo_late"] for d in drives],
@@ -67,7 +77,7 @@ def test_plant_and_daemon_processes_track_in_realtime(tmp_path):
         [d["tpdo_lost"] for d in drives],
     )
 
-    truth = np.load(tmp_path / "truth.npz")
+    truth = np.load(out / "truth.npz")
     t, q = truth["t"], truth["q"]
     trajectory = Trajectory(config.task, config.dof)
     q_d = np.empty_like(q)
@@ -83,7 +93,7 @@ def test_plant_and_daemon_processes_track_in_realtime(tmp_path):
         f"largest error {err[worst]:.3g} rad at t = {t[settled][worst]:.3f} s; "
         f"error > 1e-2 rad during {np.sum(err > 1e-2) * config.period_s:.3f} s"
     )
-    assert settled.sum() > 0.5 * loop["cycles"]
+    assert settled.sum() > 0.5 * summary["loop"]["cycles"]
     # Lockstep gives 6e-4 rad; here late TPDOs (held data) on a loaded 2-core machine cost
     # accuracy (1.6e-2 rad measured with a VM running beside): "tracks" = well inside 5e-2 rad.
     assert np.all(rmse < 5e-2), rmse

@@ -1,7 +1,8 @@
 """Process-level faults (issue 6) with `safehrc plant` and `safehrc run` as two realtime
 processes over udp_multicast in a private network namespace: SIGKILL of the plant ⇒ the
 daemon faults on the missing TPDOs, commands the safe state, writes the event with its flight
-record and exits 1; SIGTERM of the daemon ⇒ torque ramped to zero, drives disabled, exit 0."""
+record and exits 1; SIGTERM of the daemon ⇒ torque ramped to zero, drives disabled, exit 0.
+A run that the shared machine faulted before the signal (tests/realtime.py) is rerun."""
 
 from __future__ import annotations
 
@@ -10,8 +11,10 @@ import json
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
+from typing import IO
 
 import numpy as np
 import pytest
@@ -19,9 +22,10 @@ import pytest
 from safehrc.bench import MULTICAST_GROUP, config_to_yaml
 from safehrc.bench_cdi import report_only
 from safehrc.config import PROJECT_ROOT, load_config
+from tests.realtime import lost_pace, paced_attempts
 from tests.transport import netns, netns_unavailable_reason, run_in_netns, skip_or_fail
 
-pytestmark = [pytest.mark.netns, pytest.mark.timeout(240)]
+pytestmark = [pytest.mark.netns, pytest.mark.timeout(600)]
 
 SCENARIO = PROJECT_ROOT / "config/scenarios/thesis-observer-sin-nodist.yaml"
 EXE = [sys.executable, "-m", "safehrc.cli"]
@@ -79,34 +83,80 @@ def _require_netns() -> None:
         skip_or_fail(reason, "SAFEHRC_REQUIRE_NETNS")
 
 
-def _wait_nominal(daemon: subprocess.Popen[str]) -> None:
+class _Stderr:
+    """A process's stderr read on a thread from here on, so that the test can look at what the
+    daemon said so far (a ``FAULT at`` line) while it runs."""
+
+    def __init__(self, proc: subprocess.Popen[str]) -> None:
+        assert proc.stderr is not None
+        self.lines: list[str] = []
+        self._thread = threading.Thread(target=self._read, args=(proc.stderr,), daemon=True)
+        self._thread.start()
+
+    def _read(self, stream: IO[str]) -> None:
+        for line in stream:
+            self.lines.append(line)
+
+    def text(self) -> str:
+        """Everything read so far (after the process ended and ``join``: all of it)."""
+        return "".join(self.lines)
+
+    def join(self) -> None:
+        self._thread.join(timeout=30)
+
+
+def _wait_nominal(daemon: subprocess.Popen[str]) -> _Stderr:
     _wait_ready(daemon, "configured ")
+    stderr = _Stderr(daemon)
     time.sleep(2.0)  # enabled and tracking
-    assert daemon.poll() is None
+    assert daemon.poll() is None, stderr.text()[-2000:]
+    return stderr
+
+
+def _stop(daemon: subprocess.Popen[str], stderr: _Stderr) -> str:
+    daemon.send_signal(signal.SIGTERM)
+    daemon.wait(timeout=60)
+    stderr.join()
+    return stderr.text()
+
+
+def _fault_before(stderr: _Stderr, what: str) -> str | None:
+    """The daemon's first ``FAULT at`` line said before ``what`` was done to it, if any."""
+    line = next((x.strip() for x in stderr.lines if x.startswith("FAULT at")), None)
+    return None if line is None else f"{line} — before {what}"
 
 
 def test_sigkill_of_the_plant_faults_the_daemon_safely(tmp_path: Path) -> None:
     _require_netns()
     cfg = _config_file(tmp_path, tpdo_hold_cycles=50)
-    with netns() as ns:
-        plant, daemon = _start(ns, cfg, tmp_path)
-        try:
-            _wait_nominal(daemon)
-            plant.send_signal(signal.SIGKILL)
-            plant.wait(timeout=10)
-            time.sleep(1.0)
-            daemon.send_signal(signal.SIGTERM)  # it stays up in FAULT until told to stop
-            _, err = daemon.communicate(timeout=60)
-        finally:
-            for proc in (plant, daemon):
-                if proc.poll() is None:
-                    proc.kill()
-    assert daemon.returncode == 1, err[-2000:]
-    summary = json.loads((tmp_path / "summary.json").read_text())
+    said: dict[Path, str] = {}
+
+    def attempt(out: Path) -> str | None:
+        with netns() as ns:
+            plant, daemon = _start(ns, cfg, out)
+            try:
+                stderr = _wait_nominal(daemon)
+                before = _fault_before(stderr, "the plant was killed")
+                plant.send_signal(signal.SIGKILL)
+                plant.wait(timeout=10)
+                time.sleep(1.0)
+                # it stays up in FAULT until told to stop
+                said[out] = err = _stop(daemon, stderr)
+            finally:
+                for proc in (plant, daemon):
+                    if proc.poll() is None:
+                        proc.kill()
+        assert daemon.returncode == 1, err[-2000:]
+        # the machine faulted the daemon before the kill (tests/realtime.py): rerun
+        return before and f"{before} ({lost_pace(out) or 'not a timing fault'})"
+
+    out = paced_attempts(attempt, tmp_path)
+    err = said[out]
+    summary = json.loads((out / "summary.json").read_text())
     assert summary["mode"] == "FAULT"
     (fault,) = summary["faults"]
     assert fault["fault"] == "tpdo_timeout", fault
-    events = [json.loads(x) for x in (tmp_path / "events.jsonl").read_text().splitlines()]
+    events = [json.loads(x) for x in (out / "events.jsonl").read_text().splitlines()]
     (event,) = [e for e in events if e["kind"] == "fault"]
     record = event["flight_record"]
     assert len(record["t"]) == 200
@@ -117,29 +167,39 @@ def test_sigkill_of_the_plant_faults_the_daemon_safely(tmp_path: Path) -> None:
 def test_sigterm_ramps_to_zero_disables_the_drives_and_exits_0(tmp_path: Path) -> None:
     _require_netns()
     cfg = _config_file(tmp_path, tpdo_hold_cycles=200)
-    with netns() as ns:
-        plant, daemon = _start(ns, cfg, tmp_path)
-        try:
-            _wait_nominal(daemon)
-            t_term = time.monotonic()
-            daemon.send_signal(signal.SIGTERM)
-            _, err = daemon.communicate(timeout=60)
-            stopped_in = time.monotonic() - t_term
-            time.sleep(0.5)
-            plant.send_signal(signal.SIGTERM)
-            plant.wait(timeout=30)
-        finally:
-            for proc in (plant, daemon):
-                if proc.poll() is None:
-                    proc.kill()
-    assert daemon.returncode == 0, err[-2000:]
-    summary = json.loads((tmp_path / "summary.json").read_text())
+    said: dict[Path, str] = {}
+
+    def attempt(out: Path) -> str | None:
+        with netns() as ns:
+            plant, daemon = _start(ns, cfg, out)
+            try:
+                stderr = _wait_nominal(daemon)
+                t_term = time.monotonic()
+                said[out] = err = _stop(daemon, stderr)
+                print(f"SIGTERM → exit in {time.monotonic() - t_term:.2f} s")
+                time.sleep(0.5)
+                plant.send_signal(signal.SIGTERM)
+                plant.wait(timeout=30)
+            finally:
+                for proc in (plant, daemon):
+                    if proc.poll() is None:
+                        proc.kill()
+        if daemon.returncode == 1:  # FAULT: the machine's pace, or a failure
+            reason = lost_pace(out)
+            assert reason is not None, err[-2000:]
+            return reason
+        assert daemon.returncode == 0, err[-2000:]
+        return None
+
+    out = paced_attempts(attempt, tmp_path)
+    err = said[out]
+    assert "FAULT at" not in err, err[-2000:]
+    summary = json.loads((out / "summary.json").read_text())
     assert summary["mode"] == "NOMINAL" and summary["faults"] == []
     # every drive left OPERATION ENABLED (disable operation, then voltage off)
     assert all(d["state"] != "OPERATION ENABLED" for d in summary["drives"]), summary["drives"]
-    truth = np.load(tmp_path / "truth.npz")
+    truth = np.load(out / "truth.npz")
     tau = truth["tau_applied"]
     # the plant's last SYNCs are the daemon's stop: a ramp (50 ms) to zero, then 20 cycles of
     # disabling with no torque applied
     assert np.abs(tau[-15:]).max() == 0.0
-    print(f"SIGTERM → exit in {stopped_in:.2f} s")

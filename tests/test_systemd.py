@@ -4,7 +4,8 @@
 venv's ``safehrc`` and EnvironmentFile at the repo's systemd/safehrc.env.
 (b) Unit tests of safehrc.runtime.notify against a bound AF_UNIX datagram socket.
 (c) ``safehrc plant`` + ``safehrc run`` (realtime, udp_multicast in a private netns) with a fake
-``$NOTIFY_SOCKET``: READY=1, STATUS=, WATCHDOG=1, then SIGTERM ⇒ STOPPING=1 and exit 0.
+``$NOTIFY_SOCKET``: READY=1, STATUS=, WATCHDOG=1, then SIGTERM ⇒ STOPPING=1 and exit 0 (a
+run the shared machine faulted is rerun, tests/realtime.py).
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ import pytest
 from safehrc.bench import BENCH_SCENARIO, MULTICAST_GROUP, config_to_yaml
 from safehrc.config import PROJECT_ROOT, load_config
 from safehrc.runtime.notify import Notifier, WatchdogPacer
+from tests.realtime import lost_pace, paced_attempts
 from tests.transport import netns, netns_unavailable_reason, run_in_netns, skip_or_fail
 
 UNITS = ("safehrc.service", "safehrc-can@.service")
@@ -137,7 +139,7 @@ def test_pacer_respects_watchdog_pid_and_abstract_socket():
 
 
 @pytest.mark.netns
-@pytest.mark.timeout(180)
+@pytest.mark.timeout(600)
 def test_daemon_notifies_ready_watchdog_status_and_stopping(tmp_path):
     reason = netns_unavailable_reason()
     if reason:
@@ -154,54 +156,65 @@ def test_daemon_notifies_ready_watchdog_status_and_stopping(tmp_path):
     )
     cfg = tmp_path / "config.yaml"
     cfg.write_text(config_to_yaml(rt), encoding="utf-8")
-    sock_path = tmp_path / "notify"
     exe = [sys.executable, "-m", "safehrc.cli"]
-    env = {**os.environ, "NOTIFY_SOCKET": str(sock_path), "WATCHDOG_USEC": "200000"}
-    env.pop("WATCHDOG_PID", None)
     plant_env = {k: v for k, v in os.environ.items() if k not in ("NOTIFY_SOCKET", "WATCHDOG_USEC")}
-    with _receiver(sock_path) as rx, netns() as ns:
-        plant = run_in_netns(
-            ns,
-            [
-                *exe,
-                "plant",
-                "--config",
-                str(cfg),
-                "--scenario",
-                str(BENCH_SCENARIO),
-                "--duration",
-                "120",
-                "--priority",  # as the benchmarks: it stands in for drive firmware
-                str(max(1, config.realtime.priority - 1)),
-            ],
-            env=plant_env,
-            stderr=subprocess.PIPE,
-            text=True,
-        )
-        try:
-            assert plant.stderr is not None
-            while not plant.stderr.readline().startswith("plant:"):
-                assert plant.poll() is None, "safehrc plant exited before it was ready"
-            daemon = run_in_netns(
+    heard: dict[Path, list[str]] = {}
+
+    def attempt(out: Path) -> str | None:
+        sock_path = out / "notify"
+        env = {**os.environ, "NOTIFY_SOCKET": str(sock_path), "WATCHDOG_USEC": "200000"}
+        env.pop("WATCHDOG_PID", None)
+        with _receiver(sock_path) as rx, netns() as ns:
+            plant = run_in_netns(
                 ns,
-                [*exe, "run", "--config", str(cfg), "--duration", "120"],
-                env=env,
+                [
+                    *exe,
+                    "plant",
+                    "--config",
+                    str(cfg),
+                    "--scenario",
+                    str(BENCH_SCENARIO),
+                    "--duration",
+                    "120",
+                    "--priority",  # as the benchmarks: it stands in for drive firmware
+                    str(max(1, config.realtime.priority - 1)),
+                ],
+                env=plant_env,
                 stderr=subprocess.PIPE,
                 text=True,
             )
-            got: list[str] = []
-            end = time.monotonic() + 90
-            while "READY=1" not in got and time.monotonic() < end and daemon.poll() is None:
+            try:
+                assert plant.stderr is not None
+                while not plant.stderr.readline().startswith("plant:"):
+                    assert plant.poll() is None, "safehrc plant exited before it was ready"
+                daemon = run_in_netns(
+                    ns,
+                    [*exe, "run", "--config", str(cfg), "--duration", "120", "--out", str(out)],
+                    env=env,
+                    stderr=subprocess.PIPE,
+                    text=True,
+                )
+                got: list[str] = []
+                end = time.monotonic() + 90
+                while "READY=1" not in got and time.monotonic() < end and daemon.poll() is None:
+                    got += _drain(rx, 0.5)
+                got += _drain(rx, 2.0)  # ~2 s of cycling after READY
+                daemon.send_signal(signal.SIGTERM)
+                _, err = daemon.communicate(timeout=60)
                 got += _drain(rx, 0.5)
-            got += _drain(rx, 2.0)  # ~2 s of cycling after READY
-            daemon.send_signal(signal.SIGTERM)
-            _, err = daemon.communicate(timeout=60)
-            got += _drain(rx, 0.5)
-        finally:
-            plant.terminate()
-            plant.wait(timeout=30)
-    assert daemon.returncode == 0, err[-2000:]
-    assert "READY=1" in got, (got, err[-2000:])
+            finally:
+                plant.terminate()
+                plant.wait(timeout=30)
+        heard[out] = got
+        if daemon.returncode == 1:  # FAULT: the machine's pace (tests/realtime.py), or a failure
+            reason = lost_pace(out)
+            assert reason is not None, err[-2000:]
+            return reason
+        assert daemon.returncode == 0, err[-2000:]
+        assert "READY=1" in got, (got, err[-2000:])
+        return None
+
+    got = heard[paced_attempts(attempt, tmp_path)]
     statuses = [m for m in got if m.startswith("STATUS=")]
     assert any(m.startswith("STATUS=NOMINAL, cycle ") for m in statuses), statuses
     assert got.count("WATCHDOG=1") >= 2
