@@ -193,11 +193,12 @@ def _start_run(faults: tuple[FaultSpec, ...], config=CONFIG) -> SimResult:
 )
 def test_the_observer_starts_on_two_consecutive_readings(first, lost):
     """Every drive's TPDOs lost for ``lost`` cycles from cycle ``first`` at the start (budget 3):
-    before the estimator's second reading. It starts on the first two consecutive cycles with
-    every reading and the arm is NOMINAL only after them: the start is as calm as one without
-    the loss. Started on the first two cycles whatever they held, a loss after the first
-    reading (one-2) gave x̂2 = 0 for the moving arm, carried on by the prediction, and the
-    encoders' return read its speed as a disturbance: τ̂_d 218 N·m and a 45 N·m command."""
+    before any reading (none-*, as before this rule) or after the first (one-*). The estimator
+    starts on the first two consecutive cycles with every reading and the arm is NOMINAL only
+    from then on: the start is as calm as one without the loss. Started on the first two
+    cycles whatever they held, a loss after the first reading (one-2) gave x̂2 = 0 for the
+    moving arm, carried on by the prediction, and the encoders' return read its speed as a
+    disturbance: τ̂_d 218 N·m and a 45 N·m command."""
     calm = _start_run(())
     faults = tuple(
         FaultSpec(kind="drop_tpdo", node=n, start_s=first * T, duration_s=lost * T)
@@ -211,10 +212,32 @@ def test_the_observer_starts_on_two_consecutive_readings(first, lost):
     assert not every[row : row + lost].any() and every[row + lost]
     nominal = int(np.flatnonzero(tel["mode"] == int(Mode.NOMINAL))[0])
     pairs = np.flatnonzero(every[1:] & every[:-1])  # k: rows k and k + 1 both with every TPDO
-    assert pairs[0] >= row + lost and nominal > pairs[0] + 1
+    assert pairs[0] >= row + lost and nominal >= pairs[0] + 1  # the start's cycle at the earliest
     for key in ("tau_c", "tau_ext_hat"):
         peak, calm_peak = np.abs(tel[key]).max(), np.abs(calm.telemetry[key]).max()
         assert peak < calm_peak + 0.5, (key, peak, calm_peak)
+
+
+def test_drives_enabled_before_the_observer_starts_get_no_torque():
+    """Every other TPDO of drive 2 lost for the first 40 cycles: the drives reach OPERATION
+    ENABLED on the readings that come, long before two consecutive cycles with every reading
+    start the estimator. Until then the arm stays in ENABLING with zero torque — the
+    controller's output would stand on q̂̇ = 0 for a moving arm (60 N·m within 15 cycles when
+    it was sent) — and from its start on the arm runs NOMINAL with no kick."""
+    faults = tuple(
+        FaultSpec(kind="drop_tpdo", node=2, start_s=k * T, duration_s=T) for k in range(1, 40, 2)
+    )
+    result = _start_run(faults)
+    assert result.metrics["faults"] == []
+    tel, truth = result.telemetry, result.truth
+    every = tel["fresh_mask"] == 0b111
+    start = int(np.flatnonzero(every[1:] & every[:-1])[0]) + 1  # the pair's second row
+    assert start >= 39
+    modes = tel["mode"]
+    assert np.all(modes[:start] == int(Mode.ENABLING)) and modes[start] == int(Mode.NOMINAL)
+    assert np.all(tel["tau_c"][:start] == 0.0)
+    assert np.all(truth["tau_applied"][truth["t"] < tel["t"][start] + 1.5 * T] == 0.0)
+    assert np.abs(tel["tau_c"]).max() < 10.0 and np.abs(tel["tau_ext_hat"]).max() < 5.0
 
 
 def test_no_two_consecutive_readings_within_the_enable_timeout_is_a_fault():

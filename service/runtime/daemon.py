@@ -325,6 +325,10 @@ class Daemon:
             return self._stopping_torque()
         sanitize.clamp(tau, self.torque_limit)
         sanitize.rate_limit(tau, self.tau_prev, self.config.controller.rate_limit_nm_per_cycle)
+        if not self._estimator_started:
+            # ENABLING with drives already enabled, waiting for the estimator's start: the
+            # controller's torque stands on a q̇ of zero, not on a measured one — none is sent
+            tau[:] = 0.0
         if self.mode in _REACTING:
             link.step_state_machine(cia402.State402.OPERATION_ENABLED)
         return tau
