@@ -7,9 +7,12 @@ both SCHED_FIFO, on a shared 2-core VM whose host takes the CPU away now and the
 came late for longer than the hold budget: the daemon faulted ``tpdo_timeout``, as it must. That
 is the product doing its job, not a failure of what those tests check (tracking over the real
 transport, signals, systemd notifications, the fault on a dead plant). :func:`lost_pace` says
-when a run's fault is of that kind; :func:`paced_attempts` reruns such a run and skips — fails
-with ``SAFEHRC_REQUIRE_REALTIME=1`` — when no attempt kept pace. Any other outcome is the
-test's to judge, so a fault the machine's pace does not explain still fails it.
+when a run's fault is of that kind and the run's loop shows the machine's stalls;
+:func:`paced_attempts` reruns such a run and skips — fails with ``SAFEHRC_REQUIRE_REALTIME=1``
+— when no attempt kept pace. Any other outcome is the test's to judge, so a fault the
+machine's pace does not explain still fails it. (CI sets ``SAFEHRC_REQUIRE_NETNS`` only: there
+a machine that never keeps pace skips these tests; the lockstep and in-process suites, which
+do not depend on it, cover the link's accounting, the faults and the estimator.)
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ from __future__ import annotations
 import json
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -24,6 +28,11 @@ from tests.transport import skip_or_fail
 
 PACE_FAULTS = frozenset({"tpdo_timeout", "overrun_streak", "heartbeat_lost"})
 """Faults of the loop's timing: readings, deadlines or heartbeats not in time."""
+MISSED_SHARE = 0.05
+"""A run counts as one the machine did not pace only when its loop shows it: at least this
+share of its deadlines missed (overruns + skipped slots), or a wake-up p99 of a period or more.
+(This VM missed 8–19 % at 1 kHz with nothing beside it on 2026-12-21, 54–87 % under the
+emulated host below, 80 % in the failed CI run; a quiet machine misses ≪ 1 %, README.)"""
 HELD_SHARE = 0.5
 """A fault of another kind counts as the machine's pace when at least this share of its flight
 record's cycles ran without every drive's current TPDO: the daemon was controlling on the
@@ -31,6 +40,7 @@ observer's prediction most of the time (measured under an emulated host that tak
 7–9 ms of both cores: 75 % of the TPDOs late, and one run with a 50-cycle hold budget drifted
 on the prediction into ``constraint_violation`` with 80 % of its record held)."""
 ATTEMPTS = 3
+PERIOD_US = 1000.0  # the process tests run config/planar3.yaml's 1 kHz loop
 
 
 def lost_pace(out_dir: Path) -> str | None:
@@ -42,12 +52,9 @@ def lost_pace(out_dir: Path) -> str | None:
     if not faults:
         return None
     first = faults[0]
-    loop = summary["loop"]
-    missed = loop["overruns"] + loop["skipped_slots"]
-    pace = (
-        f"{missed} of {loop['cycles']} deadlines missed, "
-        f"wake-up p99 {loop['wake_latency_us']['p99']:.0f} µs"
-    )
+    pace = loop_pace(summary)
+    if pace is None:
+        return None
     where = f"{first['fault']} at {first['t_s']:.3f} s: {first['message']} ({pace})"
     if first["fault"] in PACE_FAULTS:
         return where
@@ -58,6 +65,17 @@ def lost_pace(out_dir: Path) -> str | None:
     if held >= HELD_SHARE:
         return f"{where}; {held:.0%} of its flight record on held readings"
     return None
+
+
+def loop_pace(summary: dict[str, Any]) -> str | None:
+    """The loop's missed deadlines and wake-up p99 when they show that the machine did not
+    pace the run (:data:`MISSED_SHARE`), else None."""
+    loop = summary["loop"]
+    missed = loop["overruns"] + loop["skipped_slots"]
+    wake_p99 = loop["wake_latency_us"]["p99"]
+    if missed < MISSED_SHARE * loop["cycles"] and wake_p99 < PERIOD_US:
+        return None
+    return f"{missed} of {loop['cycles']} deadlines missed, wake-up p99 {wake_p99:.0f} µs"
 
 
 def paced_attempts(run: Callable[[Path], str | None], tmp_path: Path) -> Path:

@@ -19,7 +19,7 @@ from safehrc.bench import two_process_run
 from safehrc.bench_cdi import report_only
 from safehrc.config import PROJECT_ROOT, load_config
 from safehrc.control.trajectory import Trajectory
-from tests.realtime import lost_pace, paced_attempts
+from tests.realtime import loop_pace, lost_pace, paced_attempts
 from tests.transport import netns_unavailable_reason, skip_or_fail
 
 pytestmark = [pytest.mark.netns, pytest.mark.timeout(600)]
@@ -52,16 +52,24 @@ def test_plant_and_daemon_processes_track_in_realtime(tmp_path):
         assert loop["compute_us"]["count"] == loop["cycles"]
         for d in summary["drives"]:
             # every SYNC is accounted for, paced or not: answered in its cycle (fresh) or not
-            # (missing); the plant process loses no TPDO on loopback
+            # (missing); only lockstep books a gap as lost (realtime cannot tell it from lag)
             assert d["tpdo_fresh"] + d["tpdo_missing"] == loop["cycles"]
             assert d["tpdo_lost"] == 0
             assert d["heartbeats"] > 0
         summaries[out] = summary
-        if summary["exit_code"] == 0 and summary["mode"] == "NOMINAL":
-            return None
-        reason = lost_pace(out)
-        assert reason is not None, (summary["mode"], summary["faults"])
-        return reason
+        if summary["exit_code"] != 0 or summary["mode"] != "NOMINAL":
+            reason = lost_pace(out)
+            assert reason is not None, (summary["mode"], summary["faults"])
+            return reason
+        unexpected = [d["tpdo_unexpected"] for d in summary["drives"]]
+        if any(unexpected):
+            # more TPDOs than SYNCs: a drive's first TPDO answered an older SYNC than the
+            # newest (the plant's process lagging at the start), so older answers were taken
+            # for current ones until it caught up — a run the machine did not pace, or a bug
+            pace = loop_pace(summary)
+            assert pace is not None, f"TPDOs beyond the SYNCs per drive: {unexpected}"
+            return f"TPDOs beyond the SYNCs per drive: {unexpected} ({pace})"
+        return None
 
     out = paced_attempts(attempt, tmp_path)
     summary = summaries[out]

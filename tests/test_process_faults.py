@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import re
 import signal
 import subprocess
 import sys
@@ -102,7 +103,9 @@ class _Stderr:
         return "".join(self.lines)
 
     def join(self) -> None:
+        """Wait for the end of the stream (the process has exited)."""
         self._thread.join(timeout=30)
+        assert not self._thread.is_alive(), "the process's stderr stayed open"
 
 
 def _wait_nominal(daemon: subprocess.Popen[str]) -> _Stderr:
@@ -147,8 +150,12 @@ def test_sigkill_of_the_plant_faults_the_daemon_safely(tmp_path: Path) -> None:
                     if proc.poll() is None:
                         proc.kill()
         assert daemon.returncode == 1, err[-2000:]
-        # the machine faulted the daemon before the kill (tests/realtime.py): rerun
-        return before and f"{before} ({lost_pace(out) or 'not a timing fault'})"
+        if before is None:
+            return None
+        # a fault before the kill: the machine's pace (tests/realtime.py), rerun — or a failure
+        reason = lost_pace(out)
+        assert reason is not None, f"{before}, not the machine's pace: {err[-2000:]}"
+        return f"{before} ({reason})"
 
     out = paced_attempts(attempt, tmp_path)
     err = said[out]
@@ -156,6 +163,10 @@ def test_sigkill_of_the_plant_faults_the_daemon_safely(tmp_path: Path) -> None:
     assert summary["mode"] == "FAULT"
     (fault,) = summary["faults"]
     assert fault["fault"] == "tpdo_timeout", fault
+    # the kill's: no TPDO at all since the newest sample (a lagging plant's late ones would
+    # have kept it young), so it is as old as the budget
+    age = re.search(r"newest sample (\d+) cycles old", fault["message"])
+    assert age is not None and int(age.group(1)) > 50, fault
     events = [json.loads(x) for x in (out / "events.jsonl").read_text().splitlines()]
     (event,) = [e for e in events if e["kind"] == "fault"]
     record = event["flight_record"]
