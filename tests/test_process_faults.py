@@ -6,6 +6,7 @@ A run that the shared machine faulted before the signal (tests/realtime.py) is r
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import re
@@ -14,6 +15,7 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import IO
 
@@ -116,6 +118,22 @@ def _wait_nominal(daemon: subprocess.Popen[str]) -> _Stderr:
     return stderr
 
 
+@contextlib.contextmanager
+def _tracking(
+    cfg: Path, out: Path
+) -> Iterator[tuple[subprocess.Popen[str], subprocess.Popen[str], _Stderr]]:
+    """Plant and daemon in a fresh namespace, the daemon tracking for 2 s: (plant, daemon, the
+    daemon's stderr); both are killed on the way out if still running."""
+    with netns() as ns:
+        plant, daemon = _start(ns, cfg, out)
+        try:
+            yield plant, daemon, _wait_nominal(daemon)
+        finally:
+            for proc in (plant, daemon):
+                if proc.poll() is None:
+                    proc.kill()
+
+
 def _stop(daemon: subprocess.Popen[str], stderr: _Stderr) -> str:
     daemon.send_signal(signal.SIGTERM)
     daemon.wait(timeout=60)
@@ -135,20 +153,13 @@ def test_sigkill_of_the_plant_faults_the_daemon_safely(tmp_path: Path) -> None:
     said: dict[Path, str] = {}
 
     def attempt(out: Path) -> str | None:
-        with netns() as ns:
-            plant, daemon = _start(ns, cfg, out)
-            try:
-                stderr = _wait_nominal(daemon)
-                before = _fault_before(stderr, "the plant was killed")
-                plant.send_signal(signal.SIGKILL)
-                plant.wait(timeout=10)
-                time.sleep(1.0)
-                # it stays up in FAULT until told to stop
-                said[out] = err = _stop(daemon, stderr)
-            finally:
-                for proc in (plant, daemon):
-                    if proc.poll() is None:
-                        proc.kill()
+        with _tracking(cfg, out) as (plant, daemon, stderr):
+            before = _fault_before(stderr, "the plant was killed")
+            plant.send_signal(signal.SIGKILL)
+            plant.wait(timeout=10)
+            time.sleep(1.0)
+            # it stays up in FAULT until told to stop
+            said[out] = err = _stop(daemon, stderr)
         assert daemon.returncode == 1, err[-2000:]
         if before is None:
             return None
@@ -181,20 +192,13 @@ def test_sigterm_ramps_to_zero_disables_the_drives_and_exits_0(tmp_path: Path) -
     said: dict[Path, str] = {}
 
     def attempt(out: Path) -> str | None:
-        with netns() as ns:
-            plant, daemon = _start(ns, cfg, out)
-            try:
-                stderr = _wait_nominal(daemon)
-                t_term = time.monotonic()
-                said[out] = err = _stop(daemon, stderr)
-                print(f"SIGTERM → exit in {time.monotonic() - t_term:.2f} s")
-                time.sleep(0.5)
-                plant.send_signal(signal.SIGTERM)
-                plant.wait(timeout=30)
-            finally:
-                for proc in (plant, daemon):
-                    if proc.poll() is None:
-                        proc.kill()
+        with _tracking(cfg, out) as (plant, daemon, stderr):
+            t_term = time.monotonic()
+            said[out] = err = _stop(daemon, stderr)
+            print(f"SIGTERM → exit in {time.monotonic() - t_term:.2f} s")
+            time.sleep(0.5)
+            plant.send_signal(signal.SIGTERM)
+            plant.wait(timeout=30)
         if daemon.returncode == 1:  # FAULT: the machine's pace, or a failure
             reason = lost_pace(out)
             assert reason is not None, err[-2000:]
