@@ -67,6 +67,14 @@ def lost_pace(out_dir: Path) -> str | None:
     return None
 
 
+def require_pace(out_dir: Path, context: object) -> str:
+    """:func:`lost_pace` for a run that faulted: why the machine's pace explains the fault —
+    else the test fails, showing ``context`` (the daemon's stderr, its faults)."""
+    reason = lost_pace(out_dir)
+    assert reason is not None, f"a fault the machine's pace does not explain: {context}"
+    return reason
+
+
 def loop_pace(summary: dict[str, Any]) -> str | None:
     """The loop's missed deadlines and wake-up p99 when they show that the machine did not
     pace the run (:data:`MISSED_SHARE`), else None."""

@@ -19,7 +19,7 @@ from safehrc.bench import two_process_run
 from safehrc.bench_cdi import report_only
 from safehrc.config import PROJECT_ROOT, load_config
 from safehrc.control.trajectory import Trajectory
-from tests.realtime import loop_pace, lost_pace, paced_attempts
+from tests.realtime import loop_pace, paced_attempts, require_pace
 from tests.transport import netns_unavailable_reason, skip_or_fail
 
 pytestmark = [pytest.mark.netns, pytest.mark.timeout(600)]
@@ -58,9 +58,7 @@ def test_plant_and_daemon_processes_track_in_realtime(tmp_path):
             assert d["heartbeats"] > 0
         summaries[out] = summary
         if summary["exit_code"] != 0 or summary["mode"] != "NOMINAL":
-            reason = lost_pace(out)
-            assert reason is not None, (summary["mode"], summary["faults"])
-            return reason
+            return require_pace(out, (summary["mode"], summary["faults"]))
         unexpected = [d["tpdo_unexpected"] for d in summary["drives"]]
         if any(unexpected):
             # more TPDOs than SYNCs: a drive's first TPDO answered an older SYNC than the

@@ -25,7 +25,7 @@ import pytest
 from safehrc.bench import BENCH_SCENARIO, MULTICAST_GROUP, config_to_yaml
 from safehrc.config import PROJECT_ROOT, load_config
 from safehrc.runtime.notify import Notifier, WatchdogPacer
-from tests.realtime import lost_pace, paced_attempts
+from tests.realtime import paced_attempts, require_pace
 from tests.transport import netns, netns_unavailable_reason, run_in_netns, skip_or_fail
 
 UNITS = ("safehrc.service", "safehrc-can@.service")
@@ -207,9 +207,7 @@ def test_daemon_notifies_ready_watchdog_status_and_stopping(tmp_path):
                 plant.wait(timeout=30)
         heard[out] = got
         if daemon.returncode == 1:  # FAULT: the machine's pace (tests/realtime.py), or a failure
-            reason = lost_pace(out)
-            assert reason is not None, err[-2000:]
-            return reason
+            return require_pace(out, err[-2000:])
         assert daemon.returncode == 0, err[-2000:]
         assert "READY=1" in got, (got, err[-2000:])
         return None

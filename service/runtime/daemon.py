@@ -531,7 +531,9 @@ class Daemon:
 _REACTING = (Mode.NOMINAL, Mode.COMPLIANT, Mode.STOPPED)
 """Modes in which the CDI's decisions act (the drives are enabled and the task runs)."""
 _CONTROLLED = (Mode.ENABLING, *_REACTING)
-"""Modes in which the controller computes the torque (ENABLING: not yet applied)."""
+"""Modes in which the controller computes the torque. ENABLING: sent only to drives already
+OPERATION ENABLED (``DriveLink.write`` zeroes the others), and to none before the estimator's
+start (``_control``)."""
 
 
 def load_cdi(config: DaemonConfig) -> CdiRuntime | None:
