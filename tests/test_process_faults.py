@@ -9,7 +9,6 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import json
-import re
 import signal
 import subprocess
 import sys
@@ -25,7 +24,7 @@ import pytest
 from safehrc.bench import MULTICAST_GROUP, config_to_yaml
 from safehrc.bench_cdi import report_only
 from safehrc.config import PROJECT_ROOT, load_config
-from tests.realtime import lost_pace, paced_attempts
+from tests.realtime import paced_attempts, require_pace
 from tests.transport import netns, netns_unavailable_reason, run_in_netns, skip_or_fail
 
 pytestmark = [pytest.mark.netns, pytest.mark.timeout(600)]
@@ -164,9 +163,7 @@ def test_sigkill_of_the_plant_faults_the_daemon_safely(tmp_path: Path) -> None:
         if before is None:
             return None
         # a fault before the kill: the machine's pace (tests/realtime.py), rerun — or a failure
-        reason = lost_pace(out)
-        assert reason is not None, f"{before}, not the machine's pace: {err[-2000:]}"
-        return f"{before} ({reason})"
+        return f"{before} ({require_pace(out, f'{before}: {err[-2000:]}')})"
 
     out = paced_attempts(attempt, tmp_path)
     err = said[out]
@@ -174,10 +171,11 @@ def test_sigkill_of_the_plant_faults_the_daemon_safely(tmp_path: Path) -> None:
     assert summary["mode"] == "FAULT"
     (fault,) = summary["faults"]
     assert fault["fault"] == "tpdo_timeout", fault
-    # the kill's: no TPDO at all since the newest sample (a lagging plant's late ones would
-    # have kept it young), so it is as old as the budget
-    age = re.search(r"newest sample (\d+) cycles old", fault["message"])
-    assert age is not None and int(age.group(1)) > 50, fault
+    # the kill's: no drive's TPDO is current in any cycle after it (a plant that only lagged
+    # catches up and answers again while the daemon stays in FAULT)
+    flight = np.load(out / "flight.npz")
+    after = flight["t"] > fault["t_s"]
+    assert after.sum() > 100 and np.all(flight["fresh_mask"][after] == 0), fault
     events = [json.loads(x) for x in (out / "events.jsonl").read_text().splitlines()]
     (event,) = [e for e in events if e["kind"] == "fault"]
     record = event["flight_record"]
@@ -200,9 +198,7 @@ def test_sigterm_ramps_to_zero_disables_the_drives_and_exits_0(tmp_path: Path) -
             plant.send_signal(signal.SIGTERM)
             plant.wait(timeout=30)
         if daemon.returncode == 1:  # FAULT: the machine's pace, or a failure
-            reason = lost_pace(out)
-            assert reason is not None, err[-2000:]
-            return reason
+            return require_pace(out, err[-2000:])
         assert daemon.returncode == 0, err[-2000:]
         return None
 
