@@ -30,7 +30,6 @@ import math
 import threading
 import time
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
 
 import can
 import canopen
@@ -40,45 +39,15 @@ from safehrc.drivers import cia402, codec
 from safehrc.drivers.bus import sync_echo_supported
 from safehrc.drivers.busload import BusLoad, cycle_load, frame_bits
 from safehrc.drivers.encode import torque_to_permille
+from safehrc.drivers.link_stats import DriveStats, EmcyEvent, LinkStats
 from safehrc.drivers.od import load_od
 from safehrc.drivers.pdo import PdoLayout, cst_rpdo_layout, cst_tpdo_layout
 from safehrc.drivers.resetup import Resetup
 from safehrc.drivers.setup import DriveSetup, SetupStep
 from safehrc.drivers.spec import LinkSpec
+from safehrc.drivers.torque_sensor import nm_per_count
 from safehrc.drivers.units import JointScaling
 from safehrc.errors import BusError, BusLoadError, DriveTimeoutError
-
-
-@dataclass
-class DriveStats:
-    """Counters per drive, updated by the cycle (never reset while running)."""
-
-    tpdo_fresh: int = 0  # cycles whose TPDO answered that cycle's SYNC
-    tpdo_missing: int = 0  # cycles without it by the read deadline (the observer predicts)
-    tpdo_late: int = 0  # TPDOs that answered an older SYNC (arrived after its cycle)
-    tpdo_lost: int = 0  # SYNCs never answered (lockstep, where that is certain)
-    tpdo_unexpected: int = 0  # more TPDOs than SYNCs (a duplicate, or a foreign sender)
-    emcy: int = 0
-    heartbeats: int = 0
-
-
-@dataclass(frozen=True)
-class EmcyEvent:
-    cycle: int
-    node_id: int
-    emcy: codec.Emcy
-
-
-@dataclass
-class LinkStats:
-    frames_in: int = 0
-    foreign_frames: int = 0  # frames that are not ours (other nodes, unknown COB-IDs)
-    own_echo: int = 0  # our own RPDOs/NMT coming back (buses that loop back what we send)
-    error_frames: int = 0
-    bus_off: int = 0  # error frames with the bus-off class (CAN_ERR_BUSOFF, linux/can/error.h)
-    sync_sent: int = 0
-    sync_echo_missing: int = 0
-    drives: list[DriveStats] = field(default_factory=list)
 
 
 def _sent_copy(msg: can.Message) -> can.Message:
@@ -140,8 +109,11 @@ class DriveLink:
         self.rpdo: list[PdoLayout] = [
             cst_rpdo_layout(od, d.node_id) for od, d in zip(self.ods, spec.drives, strict=True)
         ]
+        sensor = spec.torque_sensor
+        mapped = None if sensor is None else (sensor.index, sensor.subindex)
         self.tpdo: list[PdoLayout] = [
-            cst_tpdo_layout(od, d.node_id) for od, d in zip(self.ods, spec.drives, strict=True)
+            cst_tpdo_layout(od, d.node_id, mapped)
+            for od, d in zip(self.ods, spec.drives, strict=True)
         ]
         self.setup_steps: list[list[SetupStep]] = [[] for _ in range(n)]
         """Each drive's recorded SDO setup (``drivers.setup``): what a re-setup replays."""
@@ -198,6 +170,11 @@ class DriveLink:
         self._offset = np.array([s.offset_rad for s in self.scaling])
         self.statusword = np.zeros(n, dtype=np.int64)
         self.position_counts = np.zeros(n, dtype=np.int64)
+        self.sensor_counts = np.zeros(n, dtype=np.int64)
+        """The joint torque sensors' input values of the newest TPDOs [mV] (``torque_sensor``)."""
+        self.tau_sensor = np.zeros(n)
+        """τ_J [N·m] (n,) decoded from ``sensor_counts`` by ``decode``; zeros without sensors."""
+        self._nm_per_count = None if sensor is None else nm_per_count(sensor)
         self.q = np.zeros(n)
         self.fresh = np.zeros(n, dtype=bool)
         self.fresh_bits = 0
@@ -462,12 +439,16 @@ class DriveLink:
         return max(1, self.stats.sync_sent - self._answered[j])
 
     def _unpack_tpdo(self, joint: int, data: bytearray) -> bool:
-        """Decode a TPDO into statusword and position; False (counted) on a wrong DLC."""
+        """Decode a TPDO into statusword, position (and the torque sensor's input); False
+        (counted) on a wrong DLC."""
         layout = self.tpdo[joint]
         if len(data) < layout.size:
             self.stats.foreign_frames += 1  # wrong DLC: never decode garbage into a position
             return False
-        statusword, counts = layout.struct.unpack_from(data)
+        if self._nm_per_count is None:
+            statusword, counts = layout.struct.unpack_from(data)
+        else:
+            statusword, counts, self.sensor_counts[joint] = layout.struct.unpack_from(data)
         self.statusword[joint] = statusword
         self.position_counts[joint] = counts
         self.ever_received[joint] = True
@@ -512,6 +493,8 @@ class DriveLink:
             self.state[j] = cia402.decode_statusword(int(self.statusword[j]))
         np.multiply(self.position_counts, self._rad_per_count, out=self.q)
         self.q += self._offset
+        if self._nm_per_count is not None:
+            np.multiply(self.sensor_counts, self._nm_per_count, out=self.tau_sensor)
         return self.q
 
     def step_state_machine(self, target: cia402.State402) -> bool:

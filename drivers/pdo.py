@@ -142,8 +142,13 @@ def cst_rpdo_layout(od: canopen.ObjectDictionary, node_id: int) -> PdoLayout:
     return layout_from_od(od, CST_RPDO_ENTRIES, RPDO_BASE[0] + node_id, 1)
 
 
-def cst_tpdo_layout(od: canopen.ObjectDictionary, node_id: int) -> PdoLayout:
+def cst_tpdo_layout(
+    od: canopen.ObjectDictionary, node_id: int, sensor: tuple[int, int] | None = None
+) -> PdoLayout:
     """TPDO1 for CST: 0x6041 statusword (UNSIGNED16) + 0x6064 position actual value
-    (INTEGER32) on 0x180 + node ID, transmission type 1 (sent on every SYNC): ``'<Hi'``, 6 B."""
+    (INTEGER32) on 0x180 + node ID, transmission type 1 (sent on every SYNC): ``'<Hi'``, 6 B;
+    with ``sensor`` ((index, subindex) of a joint torque sensor's input, ``drivers.torque_sensor``)
+    that object follows: EPOS4 0x3160:01 (INTEGER16) gives ``'<Hih'``, 8 B."""
     _check_node_id(node_id)
-    return layout_from_od(od, CST_TPDO_ENTRIES, TPDO_BASE[0] + node_id, 1)
+    entries = CST_TPDO_ENTRIES if sensor is None else (*CST_TPDO_ENTRIES, sensor)
+    return layout_from_od(od, entries, TPDO_BASE[0] + node_id, 1)

@@ -74,6 +74,21 @@ class ReactionSpec:
 
 
 @dataclass(frozen=True)
+class TorqueSensorSpec:
+    """Joint torque sensors wired to one analog input of every drive (``drivers.torque_sensor``):
+    the object that carries the input's value, mapped into TPDO1 after the position, and each
+    drive's calibration."""
+
+    index: int = 0x3160
+    """Object of the input's value (EPOS4: 0x3160 analog input properties)."""
+    subindex: int = 1
+    """Its sub-index (EPOS4: 1 = analog input 1 voltage, INTEGER16 [mV])."""
+    nm_per_volt: tuple[float, ...] = ()
+    """Per drive in joint order: joint torque [N·m] per volt at the input (the amplifier's
+    calibration, its sign the wiring's)."""
+
+
+@dataclass(frozen=True)
 class LinkSpec:
     """The drives of one arm, in joint order, and how the link runs its cycle."""
 
@@ -94,6 +109,8 @@ class LinkSpec:
     """Where the spec came from, for error messages (a config file's path)."""
     reactions: ReactionSpec = ReactionSpec()
     """The drive-side half of the safe state (``drivers.setup``)."""
+    torque_sensor: TorqueSensorSpec | None = None
+    """The joint torque sensors in TPDO1; None = encoders only (TPDO1 as CST's)."""
 
     @property
     def n(self) -> int:

@@ -137,6 +137,14 @@ def _build_parser() -> argparse.ArgumentParser:
         "--seconds", type=float, default=None, help="loop/telemetry: 60 s; observer: scenario cap"
     )
     p.add_argument("--json", default=None, help="write the figures as JSON here")
+    p.add_argument(
+        "--signal",
+        choices=("estimate", "sensor"),
+        default=None,
+        help="cdi: the CDI's input (default the config's cdi.signal; sensor needs "
+        "drives.torque_sensor)",
+    )
+    p.add_argument("--model", default=None, help="cdi: the model file (default cdi.model)")
     p.set_defaults(handler=_cmd_bench)
 
     from safehrc.evaluation import (
@@ -355,6 +363,8 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         bench_module = importlib.import_module(f"safehrc.bench.{args.name}")
         out_dir = Path(args.json).parent / f"bench-{args.name}" if args.json else None
         run = getattr(bench_module, f"bench_{args.name}")
+        if args.name == "cdi" and (args.signal or args.model):
+            config = bench_module.with_signal(config, args.signal, args.model)
         figures = run(config, seconds=args.seconds, log=log, out_dir=out_dir)
     elif args.name == "soak":
         from safehrc.bench.soak import bench_soak

@@ -57,10 +57,11 @@ Modelled (CiA 301 / CiA 402):
   ``scaling.rated_torque_nm`` and converts with the stored value (an SDO write changes it).
 - Heartbeat 0x1017 [ms] on the drive's own time base, advanced by ``sync_period_s`` at every
   SYNC (``heartbeat_every_syncs``) or by :meth:`tick`. ``$NODEID``-relative COB-IDs follow it.
+- Analog input voltages 0x3160:01/02 [mV], as the plant sets them (``objects.set_analog_input``).
 
 Not modelled: segmented/block SDO, RTR, SYNC counter, node guarding, LSS, store/restore to
-non-volatile memory (the signatures are accepted), modes other than CST producing torque.
-Not thread-safe: one owner calls all methods.
+non-volatile memory (the signatures are accepted), modes other than CST producing torque,
+analog input functions 0x3161 and adjustments 0x3163. Not thread-safe: one owner calls all.
 """
 
 from __future__ import annotations
@@ -312,8 +313,7 @@ class SimulatedDrive:
         """Process one received frame; return the frames to send ``(cob_id, data)``.
 
         NMT, SDO requests, RPDOs and the heartbeats 0x1016 watches are handled; SYNC is not
-        (the plant calls :meth:`on_sync`), and frames of other nodes are ignored.
-        """
+        (the plant calls :meth:`on_sync`), and frames of other nodes are ignored."""
         if self._nmt is NmtState.BOOTUP:
             return []
         if HEARTBEAT_BASE < cob_id <= HEARTBEAT_BASE + 127:

@@ -254,6 +254,13 @@ class DriveObjects:
         count = int(self.values.get((0x1003, 0), 0))
         self.values[(0x1003, 0)] = min(count + 1, len(subs))
 
+    def set_analog_input(self, number: int, millivolts: int) -> None:
+        """The voltage at analog input ``number`` (1, 2) as the drive samples it [mV]: EPOS4
+        0x3160:number (INTEGER16, saturated), packed into the next TPDO that maps it."""
+        key = (0x3160, number)
+        if key in self.values:
+            self.values[key] = max(-0x8000, min(0x7FFF, int(millivolts)))
+
     def torque_limit_permille(self) -> int:
         """The torque limit [per mille of 0x6076]: max torque 0x6072 if the dictionary has it
         (the EPOS4's has not), else output current limit 0x3001:02 / nominal current 0x3001:01;

@@ -9,8 +9,10 @@ torque received before the SYNC from the SYNC on:
 1. every drive's ``on_sync()`` latches the RPDO buffered since SYNC c − 1 (controlword, target
    torque) and returns the joint torque to apply over (t, t + T] — zero unless OPERATION
    ENABLED — and its frames (EMCY; the heartbeat when 0x1017 is due, counted in SYNC periods);
-2. every drive latches q_i(t) (``latch_position``; encoder quantisation is the drive's) and
-   the TPDOs go out at once, unless the fault schedule drops them, then the frames of 1.
+2. every drive latches q_i(t) (``latch_position``; encoder quantisation is the drive's) — and,
+   where the config maps joint torque sensors, their reading of τ_J over (t − T, t] into its
+   analog input (``torque_sensor``) — and the TPDOs go out at once, unless the fault schedule
+   drops them, then the frames of 1.
    The first SYNC reports the scenario's initial state q(0);
 3. (once every bus has delivered its SYNC) the drive faults scheduled for cycle c are
    injected: EMCY, and that drive applies no torque from t on;
@@ -74,6 +76,7 @@ from safehrc.sim_plant.drive_motion import MAX_LOOP_GAIN
 from safehrc.sim_plant.dynamics import RigidBodyPlant
 from safehrc.sim_plant.faults import FaultSchedule
 from safehrc.sim_plant.scenario import FrictionSpec, Scenario
+from safehrc.sim_plant.torque_sensor import TorqueSensors, transmitted_torque
 from safehrc.sim_plant.truth import GroundTruth
 from safehrc.sim_plant.world import Disturbances
 
@@ -239,6 +242,16 @@ class SimulatedPlant:
         self._pulse_starts = [a for a, _ in intervals]
         self._pulse_max_end = list(itertools.accumulate((b for _, b in intervals), max))
         self._joint_of_node = {node: i for i, node in enumerate(self.node_ids)}
+        sensor = config.drives.torque_sensor
+        self.sensors: TorqueSensors | None = None
+        """The joint torque sensors on the drives' analog inputs, when the config maps them
+        (``sim_plant.torque_sensor``); ``tau_joint`` [N·m] (n,): what they measure."""
+        self.tau_joint = np.zeros(n)
+        self._analog_input = sensor.subindex if sensor.index == 0x3160 else 1
+        if sensor.enabled:
+            self.sensors = TorqueSensors(spec.torque_sensor, sensor.nm_per_volt, scenario.seed)
+            self.tau_joint[:] = model.gravity(self.dynamics.q)  # at rest: the static torque
+            self.sensors.sample(self.tau_joint, 0.0)
 
         self._lock = threading.Lock()
         self._thread: threading.Thread | None = None
@@ -347,8 +360,13 @@ class SimulatedPlant:
             if frames and faults.heartbeat_dropped(self.node_ids[i], cycle):
                 frames = [f for f in frames if f[0] != HEARTBEAT_BASE + self.node_ids[i]]
             service += frames
+        sensors = self.sensors
         for i in channel.joints:
             node = self.node_ids[i]
+            if sensors is not None:  # sampled with the encoder, for this SYNC's TPDO
+                self.drives[i].objects.set_analog_input(
+                    self._analog_input, int(sensors.millivolts[i])
+                )
             frames = self.drives[i].latch_position(float(q[i]))
             delay = faults.tpdo_delay(node, cycle)
             held = self._delayed.get(node)
@@ -419,6 +437,9 @@ class SimulatedPlant:
         )
         dyn.step(self.tau_command, self._disturbance if disturbed else None)
         self.tau_applied[:] = self.tau_command
+        if self.sensors is not None:  # the next SYNC's reading: τ_J over the period just run
+            transmitted_torque(self.tau_applied, dyn.friction_last, self.tau_joint)
+            self.sensors.sample(self.tau_joint, dyn.t)
 
     def _disturbed(self, t: float) -> bool:
         """Whether τ_d may be non-zero anywhere the integration of (t, t + T] samples it

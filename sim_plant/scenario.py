@@ -1,10 +1,10 @@
 """Scenario files: what the world does to the simulated plant (DESIGN.md, "Scenario file").
 
 A scenario is read only by the simulated plant and the test harness, never by the daemon. It
-holds the plant (robot, initial state, friction, model error, integration substeps), an
-optional task that overrides the daemon's desired trajectory, the external disturbances whose
-joint torque τ_d is the ground truth of (3.1), faults (lost TPDOs, drive faults) and scripted
-operator commands.
+holds the plant (robot, initial state, friction, model error, integration substeps, brakes,
+the joint torque sensors' errors), an optional task that overrides the daemon's desired
+trajectory, the external disturbances whose joint torque τ_d is the ground truth of (3.1),
+faults (lost TPDOs, drive faults) and scripted operator commands.
 
 ``load_scenario(path, dof, node_ids)`` returns a frozen ``Scenario`` or raises ``ConfigError``
 naming the file, the key path and what was expected (the same declarative mechanism as the
@@ -35,6 +35,7 @@ from safehrc.config import PROJECT_ROOT, TaskConfig, UrdfRobot, validate_task
 from safehrc.errors import ConfigError
 from safehrc.schema import build, load_yaml, param, require_length
 from safehrc.sim_plant.contacts import PARTNERS, partner_limit_n
+from safehrc.sim_plant.torque_sensor import TorqueSensorSpec
 
 PULSE_KINDS = ("half_sine", "square", "triangle")
 """Deterministic torque pulses (the observer experiments of Sec. 3.4/3.5); not labelled."""
@@ -108,6 +109,9 @@ class PlantSpec:
         ge=0,
         doc="holding torque of each joint's brake at the joint, engaged while its drive "
         "produces no torque (0x3158 timing); empty = each joint's torque_limit_nm, 0 = none",
+    )
+    torque_sensor: TorqueSensorSpec = param(
+        TorqueSensorSpec(), doc="joint torque sensors' errors (when the config maps them)"
     )
 
 

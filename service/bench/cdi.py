@@ -1,7 +1,9 @@
 """``safehrc bench cdi``: the online CDI on held-out runs, against a threshold baseline.
 
 Held-out means nothing of it was seen in training: new seeds, new trajectories and new draws
-of the interaction generator (``evaluation.cdi_streams.eval_scenarios``). Every run is
+of the interaction generator (``evaluation.cdi_streams.eval_scenarios``); the runs depend on
+the arm and the seeds alone, so the CDI on either signal (``cdi.signal``, ``--signal``:
+the observer's τ̂_d or τ_ext from the joint torque sensors) meets the same events. Every run is
 ``safehrc sim``'s lockstep pipeline with the shipped model in the loop and
 ``reaction: {collision: report, contact: report}`` (classify and record, don't stop), so one
 run holds many events. Figures (SPEC §3 and the CDI's goals):
@@ -36,7 +38,7 @@ import os
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
@@ -46,6 +48,7 @@ from safehrc.config import DaemonConfig, MomentumConfig, ReactionConfig
 from safehrc.diagnosis import gate_rows
 from safehrc.evaluation.cdi_metrics import CDI_AFTER_S, cdi_metrics
 from safehrc.evaluation.signals import align
+from safehrc.runtime.flight_recorder import CDI_INPUTS
 
 BASELINE_K_O = 100.0
 IDEAL_LEVELS_NM = (0.25, 0.5, 1.0, 2.0)
@@ -159,6 +162,25 @@ def report_only(config: DaemonConfig) -> DaemonConfig:
     return dataclasses.replace(config, reaction=reaction)
 
 
+def with_signal(
+    config: DaemonConfig, signal: Literal["estimate", "sensor"] | None, model: str | None
+) -> DaemonConfig:
+    """The config with the CDI on ``signal`` (estimate | sensor; None: the config's) and its
+    ``model`` file (None: the config's): the same held-out runs, the CDI fed either signal.
+    ConfigError (exit 2) when the config has no joint torque sensors for ``sensor``."""
+    from safehrc.config import validate_config
+
+    cdi = dataclasses.replace(
+        config.cdi,
+        enabled=True,
+        signal=signal or config.cdi.signal,
+        model=model if model is not None else config.cdi.model,
+    )
+    changed = dataclasses.replace(config, cdi=cdi)
+    validate_config(changed)
+    return changed
+
+
 def run_record(config: DaemonConfig, scenario: Any) -> dict[str, Any]:
     """One lockstep run: decisions, events, residual of the baseline, stage timing."""
     from safehrc.bench.observer import replay
@@ -185,7 +207,9 @@ def run_record(config: DaemonConfig, scenario: Any) -> dict[str, Any]:
         "decision": tel["cdi_decision"],
         "residual": residual,
         "events": events,
-        "gate_open_s": gate_openings(tel["t"], tel["tau_ext_hat"], events, _gate(config)),
+        "gate_open_s": gate_openings(
+            tel["t"], tel[CDI_INPUTS[config.cdi.signal]], events, _gate(config)
+        ),
         "ideal_reach_s": {
             level: gate_openings(t_true, tau_true, events, _threshold(level, tau_true.shape[1]))
             for level in IDEAL_LEVELS_NM
@@ -414,6 +438,7 @@ def bench_cdi(
     held_metrics = [cdi_metrics(r["t"], r["decision"], r["events"], period) for r in held_out]
     figures: dict[str, Any] = {
         "machine": machine_info(),
+        "signal": cfg.cdi.signal,
         "model": str(cfg.resolve(cfg.cdi.model)),
         "model_offline": offline_figures(cfg.resolve(cfg.cdi.model)),
         "cdi": {
@@ -553,6 +578,7 @@ def evaluate_goals(figures: dict[str, Any]) -> list[dict[str, Any]]:
 
 
 def print_table(figures: dict[str, Any], log: Callable[[str], None]) -> None:
+    log(f"CDI on the {figures.get('signal', 'estimate')} signal: {figures['model']}")
     rows = [("CDI", "cdi"), ("threshold baseline", "baseline")]
     if "baseline_equal_alarms" in figures:
         rows.append(("baseline, equal FA", "baseline_equal_alarms"))

@@ -44,6 +44,7 @@ from safehrc.config.sections import (
     SupervisorConfig,
     TaskConfig,
     TelemetryConfig,
+    TorqueSensorConfig,
     UrdfRobot,
     ZenohConfig,
 )
@@ -79,6 +80,7 @@ __all__ = [
     "SupervisorConfig",
     "TaskConfig",
     "TelemetryConfig",
+    "TorqueSensorConfig",
     "UrdfRobot",
     "ZenohConfig",
     "load_config",
@@ -209,12 +211,26 @@ def validate_constraints(config: DaemonConfig, n: int, file: str) -> None:
 
 
 def validate_cdi(config: DaemonConfig, file: str) -> None:
-    """Votes fit in s; the model file exists (when enabled). Whether it fits the robot and the
-    rate is checked where it is loaded (``diagnosis.online.OnlineCdi``)."""
+    """Votes fit in s; the sensor signal has its sensors, each with a gain; the model file
+    exists (when enabled). Whether it fits the robot, the rate and the signal is checked where
+    it is loaded (``diagnosis.online.OnlineCdi``); whether the drives can map the sensors,
+    where the drivers' spec is built (``runtime.drives``)."""
     cdi = config.cdi
     for key in ("collision_votes", "contact_votes"):
         if getattr(cdi, key) > cdi.s:
             raise ConfigError(file, f"cdi.{key}", f"at most s = {cdi.s}", getattr(cdi, key))
+    sensor = config.drives.torque_sensor
+    if sensor.enabled:
+        require_length(file, "drives.torque_sensor.nm_per_volt", sensor.nm_per_volt, config.dof)
+        for i, gain in enumerate(sensor.nm_per_volt):
+            if not (math.isfinite(gain) and gain != 0.0):
+                raise ConfigError(
+                    file, f"drives.torque_sensor.nm_per_volt[{i}]", "a finite non-zero gain", gain
+                )
+    if cdi.signal == "sensor" and not sensor.enabled:
+        raise ConfigError(
+            file, "cdi.signal", "estimate, or drives.torque_sensor.enabled: true", cdi.signal
+        )
     if not cdi.enabled:
         return
     if not config.resolve(cdi.model).is_file():

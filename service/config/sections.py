@@ -180,12 +180,26 @@ class DriveReactionsConfig:
 
 
 @dataclass(frozen=True)
+class TorqueSensorConfig:
+    """Joint torque sensors on each drive's analog input, mapped into TPDO1 (``drivers.
+    torque_sensor``; docs/cdi.md, "Joint torque sensor")."""
+
+    enabled: bool = param(False, doc="map and read the sensors (TPDO1: 8 bytes, not 6)")
+    index: int = param(0x3160, ge=0x1000, le=0xFFFF, doc="object of the input's value [mV]")
+    subindex: int = param(1, ge=0, le=255, doc="its sub-index (EPOS4 0x3160:01: input 1)")
+    nm_per_volt: tuple[float, ...] = param(
+        (), units="N·m/V", doc="per joint: the amplifier's calibration, signed by the wiring"
+    )
+
+
+@dataclass(frozen=True)
 class DrivesConfig:
     dcf: str = param("vendor/maxon/epos4_50_15_node1.dcf", doc="object dictionary (EDS/DCF)")
     heartbeat_ms: int = param(100, ge=0, le=65535, units="ms", doc="producer heartbeat 0x1017")
     sdo_timeout_s: float = param(0.5, units="s", gt=0, doc="per SDO request at setup")
     enable_timeout_s: float = param(1.0, units="s", gt=0, doc="to reach OPERATION ENABLED")
     reactions: DriveReactionsConfig = param(DriveReactionsConfig())
+    torque_sensor: TorqueSensorConfig = param(TorqueSensorConfig())
 
 
 @dataclass(frozen=True)
@@ -315,6 +329,11 @@ class CdiConfig:
         True,
         doc="classify only windows whose recent |τ̂_d| peak exceeds free motion's level (the "
         "model file's gate); below it the prediction is free",
+    )
+    signal: Literal["estimate", "sensor"] = param(
+        "estimate",
+        doc="the CDI's input: estimate = the observer's τ̂_d; sensor = τ_ext from the joint "
+        "torque sensors (drives.torque_sensor: the ISMO on τ_J); the model's must match",
     )
 
 

@@ -260,13 +260,28 @@ def _lags(value: Any) -> tuple[float, float]:
 
 def load_cdi(config: DaemonConfig) -> OnlineCdi | None:
     """The CDI of ``cdi.model`` (None when ``cdi.enabled`` is false); ConfigError (key
-    ``cdi.model``) when the file does not fit the robot or the rate."""
+    ``cdi.model``) when the file does not fit the robot, the rate or ``cdi.signal``."""
     if not config.cdi.enabled:
         return None
+    file = config.source or "<config>"
     try:
-        return OnlineCdi.load(
+        cdi = OnlineCdi.load(
             config.resolve(config.cdi.model), config.dof, config.period_s, config.cdi
         )
     except ConfigError as exc:
-        file = config.source or "<config>"
         raise ConfigError(file, "cdi.model", f"a usable model ({exc})", config.cdi.model) from None
+    trained_on = model_signal(cdi.meta)
+    if trained_on != config.cdi.signal:
+        raise ConfigError(
+            file,
+            "cdi.model",
+            f"a model trained on the {config.cdi.signal} signal (cdi.signal)",
+            f"{config.cdi.model}, trained on the {trained_on} signal",
+        )
+    return cdi
+
+
+def model_signal(meta: dict[str, Any]) -> str:
+    """The signal a model was trained on (``meta.signal``: estimate | sensor; model files
+    without it were trained on the observer's estimate)."""
+    return str(meta.get("signal", "estimate"))

@@ -16,16 +16,18 @@ not care which one runs (``observer.kind``):
 
 Kinds: ``ismo`` (``estimation.ismo``, SPEC §2), ``momentum`` (``estimation.momentum``, the
 baseline; its q̇ from a filtered difference or an ISMO), ``finite_difference``
-(``estimation.velocity``, q̂̇ only).
+(``estimation.velocity``, q̂̇ only). Beside the estimator, with joint torque sensors: the
+sensor signal's observer (``make_sensor_observer``), τ_ext from the sensors' τ_J.
 """
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Protocol
 
 import numpy as np
 
-from safehrc.config import DaemonConfig, ObserverConfig
+from safehrc.config import DaemonConfig, FrictionEstimateConfig, ObserverConfig
 from safehrc.models.base import RobotModel
 from safehrc.models.friction import friction_estimate
 
@@ -46,16 +48,37 @@ encoder counts are noise (quantisation and the observer's own position error): a
 x̂1, never read as an acceleration; only the rest is (the ISMO's ``_resynchronise``)."""
 
 
+def make_sensor_observer(config: DaemonConfig, model: RobotModel) -> Estimator | None:
+    """The sensor signal's observer when the drives map joint torque sensors
+    (``drives.torque_sensor``), else None: the ISMO of ``observer.ismo`` on the daemon's model,
+    fed the sensors' τ_J as its torque input and no F̂ — the drive train's friction acts before
+    the sensors — so that its τ̂_d is τ_ext = M̂ q̈ + Ĉ q̇ + Ĝ − τ_J (docs/cdi.md, "Joint torque
+    sensor"), the CDI's input with ``cdi.signal: sensor``."""
+    if not config.drives.torque_sensor.enabled:
+        return None
+    observer = replace(config.observer, kind="ismo", friction=FrictionEstimateConfig())
+    return make_observer(
+        observer, model, config.period_s, _gap_band(config), source=config.source or "<config>"
+    )
+
+
 def make_estimator(config: DaemonConfig, model: RobotModel) -> Estimator:
     """The estimator that ``observer.kind`` names, on the daemon's model (M̂, Ĉ, Ĝ), told
     the joints' encoder resolution."""
-    # one count = 2π/(counts_per_rev · gear_ratio), as drivers.units.JointScaling has it (the
-    # algorithms do not import the drivers)
-    count = [2 * np.pi / (j.counts_per_rev * j.gear_ratio) for j in config.joints]
-    band = GAP_BAND_COUNTS * np.array(count)
     return make_observer(
-        config.observer, model, config.period_s, band, source=config.source or "<config>"
+        config.observer,
+        model,
+        config.period_s,
+        _gap_band(config),
+        source=config.source or "<config>",
     )
+
+
+def _gap_band(config: DaemonConfig) -> np.ndarray:
+    """``GAP_BAND_COUNTS`` encoder counts per joint [rad]: one count = 2π/(counts_per_rev ·
+    gear_ratio), as drivers.units.JointScaling has it (the algorithms import no drivers)."""
+    count = [2 * np.pi / (j.counts_per_rev * j.gear_ratio) for j in config.joints]
+    return GAP_BAND_COUNTS * np.array(count)
 
 
 def make_observer(

@@ -8,7 +8,8 @@ A data set is built in three steps:
 2. Each plan becomes a scenario (``plan_scenario``) and goes through ``run_simulation`` (the
    daemon's whole pipeline, lockstep, the observer in the loop) with ``reaction`` set to
    report (the arm keeps its task) and the CDI off (``passive_config``): the windows hold the
-   daemon's ``tau_ext_hat``, never the ground truth.
+   signal ``cdi.signal`` names — the daemon's ``tau_ext_hat`` (estimate) or its τ_ext from the
+   joint torque sensors, ``tau_ext_sensor`` (sensor) — never the ground truth.
 3. Windows (``diagnosis.training.windows``): labelled, grouped, split 3:1 by group.
 
 Beyond the contract's arrays, ``run`` (int32) holds each window's run index; ``meta.runs[i]``
@@ -57,6 +58,7 @@ from safehrc.diagnosis.training.windows import (
     split_groups,
     window_counts,
 )
+from safehrc.runtime.flight_recorder import CDI_INPUTS
 
 if TYPE_CHECKING:
     from safehrc.sim_plant.scenario import Scenario
@@ -202,7 +204,8 @@ def build_dataset(
         "collision_share": collision_share,
         "runs": [{**p["plan"], "windows": p["counts"]} for p in parts],
         "counts": counts,
-        "signal": "tau_ext_hat (the daemon's observer output, lockstep run_simulation)",
+        "signal": config.cdi.signal,
+        "signal_array": CDI_INPUTS[config.cdi.signal],
         "created_by": created_by,
         "wall_s": round(time.perf_counter() - wall0, 1),
     }
@@ -335,7 +338,7 @@ def _run_and_cut(task: tuple[DaemonConfig, RunPlan, int, int]) -> dict[str, Any]
     rng = np.random.default_rng([seed, 2, plan.index])
     part = cut_windows(
         np.asarray(tel["t"]),
-        np.asarray(tel["tau_ext_hat"]),
+        np.asarray(tel[CDI_INPUTS[config.cdi.signal]]),
         np.asarray(tel["mode"]),
         list(result.truth["events"]),
         period,

@@ -30,11 +30,12 @@ from safehrc.diagnosis.online import OnlineCdi, load_cdi
 from safehrc.drivers import cia402
 from safehrc.drivers.link import DriveLink
 from safehrc.errors import Cia402Error, ConfigError
-from safehrc.estimation import make_estimator
+from safehrc.estimation import make_estimator, make_sensor_observer
 from safehrc.models.base import RobotModel
 from safehrc.models.loader import robot_model
 from safehrc.runtime import kernels
 from safehrc.runtime.drives import link_spec, link_summary
+from safehrc.runtime.estimation import EstimatorFeed
 from safehrc.runtime.flight_recorder import CycleRecorder
 from safehrc.runtime.recovery import DriveRecovery
 from safehrc.runtime.safe_stop import SafeStop, safe_controlword
@@ -96,9 +97,15 @@ class Daemon:
         self._independent_sync = config.loop.clock == "realtime" and config.loop.sync == "periodic"
         self.supervisor = Supervisor(config, watched=watched_files(config))
         self.stats = LoopStats()
-        self.recorder = CycleRecorder(record_capacity, n, ring=ring)
         self.trajectory = Trajectory(config.task, n)
         self.estimator = make_estimator(config, self.model)
+        self.sensor = make_sensor_observer(config, self.model)  # τ_ext from τ_J, or None
+        self.recorder = CycleRecorder(record_capacity, n, ring=ring, sensor=bool(self.sensor))
+        self._cdi_input = (  # τ̂_d, or τ_ext from the joint torque sensors (cdi.signal)
+            self.sensor.tau_ext_hat
+            if self.sensor is not None and config.cdi.signal == "sensor"
+            else self.estimator.tau_ext_hat
+        )
         self.controller = make_controller(config, self.model)
         self.shaper = make_reference_shaper(config, self.model)  # SPEC §4: q_d → q_r
         self.reaction = ReactionModes(config.reaction, n, config.period_s)
@@ -111,9 +118,6 @@ class Daemon:
         # bench observer`): its transient would look like an interaction, so the CDI window
         # starts filling after it.
         self._cdi_warmup_cycles = round(CDI_WARMUP_S / config.period_s)
-        self._estimated_cycles = 0
-        self._estimator_started = False
-        self._first_reading: tuple[np.ndarray, np.ndarray] | None = None  # (q, τ) awaiting its pair
         self._q_now = np.zeros(n)
         self.torque_limit = np.array([j.torque_limit_nm for j in config.joints])
         self.tau_c = np.zeros(n)
@@ -122,8 +126,9 @@ class Daemon:
         # the estimator gets the torque applied over the period ending at this cycle's SYNC.
         self._tau_sent = np.zeros((2, n))
         self._measuring = False
-        self._q_used = np.zeros(n)
-        self._hold_cycles = config.supervisor.tpdo_hold_cycles
+        self.feed = EstimatorFeed(
+            self.estimator, self.sensor, self.link, config.supervisor.tpdo_hold_cycles
+        )
         self.mode = Mode.ENABLING
         self.events: list[dict[str, Any]] = []
         self.mode_changes: list[dict[str, Any]] = []
@@ -151,7 +156,7 @@ class Daemon:
         self.log(f"configured {self.link.n} drives on {len(self.link.groups)} bus(es)")
         cdi = self.config.cdi
         self.log(
-            f"CDI: {cdi.model} ({cdi.rule}, s = {cdi.s}); reactions: collision "
+            f"CDI: {cdi.model} on {cdi.signal} ({cdi.rule}, s = {cdi.s}); reactions: collision "
             f"{self.config.reaction.collision}, contact {self.config.reaction.contact}"
             if self.cdi is not None
             else "CDI: off (cdi.enabled is false): no collision/contact reactions"
@@ -189,11 +194,11 @@ class Daemon:
             # Start the estimator only once every encoder has reported: before that q holds
             # zeros, and an observer started from them sees a jump of q(0)/T (hundreds of rad/s).
             self._measuring = True
-            q = self._estimate(q, self._tau_sent[self.link.cycle % 2])
+            q = self.feed.step(q, self._tau_sent[self.link.cycle % 2], self.mode is Mode.FAULT)
         dq_hat = self.estimator.dq_hat
         t3 = time.perf_counter_ns()
-        if self.cdi is not None and self._estimated_cycles > self._cdi_warmup_cycles:
-            self.cdi.update(self.estimator.tau_ext_hat)
+        if self.cdi is not None and self.feed.cycles > self._cdi_warmup_cycles:
+            self.cdi.update(self._cdi_input)
         t3d = time.perf_counter_ns()
         tau = self._control(q, dq_hat)
         t4 = time.perf_counter_ns()
@@ -232,63 +237,6 @@ class Daemon:
             self._report_fault(self._fault)
             self._fault = None
 
-    def _estimate(self, q_held: np.ndarray, tau_applied: np.ndarray) -> np.ndarray:
-        """Run the estimator; return the joint angles [rad] (n,) the cycle uses.
-
-        With every encoder of this cycle: the measurement, and the estimator's ``update``. A
-        joint without this cycle's TPDO (held within the budget; beyond it the cycle is in
-        FAULT) takes the estimator's ``predict``-ed position instead — the model carried one
-        period on, τ̂_d held — so that neither the observer nor the controller sees the arm
-        stop dead, and the encoder's return is a small correction. (Extrapolating at constant
-        velocity drifts as the arm accelerates, and the observer reads the drift as a τ̂_d
-        spike; the observer's prediction does not drift so.) While one joint is held every
-        joint is predicted (the observers couple the joints), so a fresh encoder waits too —
-        for at most the hold budget.
-        """
-        estimator = self.estimator
-        self._estimated_cycles += 1
-        link = self.link
-        everyone = bool(link.fresh.all())
-        if not self._estimator_started:
-            self._start_estimator(q_held, tau_applied, everyone)
-            return q_held
-        if (
-            everyone
-            # Beyond the budget (this cycle faults) and in FAULT the arm is quick-stopped:
-            # the model carried on alone would drift without bound (τ = 0, d̂ held) and an
-            # operator reset would resume from there; the newest samples stay near the arm.
-            or self.mode is Mode.FAULT
-            or int(link.missing_streak.max()) > self._hold_cycles
-        ):
-            # a joint without this cycle's TPDO gives its newest, old sample: not news
-            estimator.update(q_held, tau_applied, None if everyone else link.fresh)
-            return q_held
-        predicted = estimator.predict(tau_applied)
-        np.copyto(self._q_used, q_held)
-        np.copyto(self._q_used, predicted, where=~link.fresh)
-        return self._q_used
-
-    def _start_estimator(self, q: np.ndarray, tau_applied: np.ndarray, everyone: bool) -> None:
-        """Start the estimator on two readings one period apart — every drive's TPDO in this
-        cycle and in the one before: x̂(0) and the first difference. A cycle without them
-        starts the wait again; the drives are not NOMINAL before (``_step_enabling``).
-
-        Both readings must be fresh: a held sample taken for the second one gives x̂2 = 0 for
-        a moving arm, and the gap the encoders' return then leaves reads as a large
-        disturbance."""
-        if not everyone:
-            self._first_reading = None
-            self._estimated_cycles = 0  # the CDI's warm-up counts from the start's readings
-            return
-        if self._first_reading is None:
-            self._first_reading = (q.copy(), tau_applied.copy())
-            return
-        q0, tau0 = self._first_reading
-        self.estimator.update(q0, tau0)
-        self.estimator.update(q, tau_applied)
-        self._first_reading = None
-        self._estimator_started = True
-
     def _control(self, q: np.ndarray, dq_hat: np.ndarray) -> np.ndarray:
         """Mode machine + reference + controller + sanitize; returns τ_c [N·m] (n,)."""
         link = self.link
@@ -325,7 +273,7 @@ class Daemon:
             return self._stopping_torque()
         sanitize.clamp(tau, self.torque_limit)
         sanitize.rate_limit(tau, self.tau_prev, self.config.controller.rate_limit_nm_per_cycle)
-        if not self._estimator_started:
+        if not self.feed.started:
             # ENABLING with drives already enabled, waiting for the estimator's start: the
             # controller's torque stands on a q̇ of zero, not on a measured one — none is sent
             tau[:] = 0.0
@@ -339,7 +287,7 @@ class Daemon:
             done = self.link.step_state_machine(cia402.State402.OPERATION_ENABLED)
         except Cia402Error as exc:
             return Fault(FaultKind.ENABLE_FAILED, str(exc))
-        if done and self._estimator_started:
+        if done and self.feed.started:
             self._set_mode(Mode.NOMINAL)
         elif self._enabling_cycles > self._enable_deadline_cycles:
             if done:
@@ -356,7 +304,7 @@ class Daemon:
 
     def _enter_fault(self, fault: Fault) -> None:
         # a controlled stop stands on the estimate of drives that were under control
-        estimated = self._estimator_started and self.mode in _CONTROLLED
+        estimated = self.feed.started and self.mode in _CONTROLLED
         self._set_mode(Mode.FAULT)
         dq_hat = self.estimator.dq_hat
         self.safe_stop.begin(fault.kind, fault.joint, self._q_now, dq_hat, estimated)
@@ -536,6 +484,9 @@ class Daemon:
         data["tau_ext_hat"][row] = self.estimator.tau_ext_hat
         if self._gamma is not None:
             data["gamma"][row] = self._gamma
+        if self.sensor is not None:
+            data["tau_sensor"][row] = self.link.tau_sensor
+            data["tau_ext_sensor"][row] = self.sensor.tau_ext_hat
         data["mode"][row] = int(self.mode)
         cdi = self.cdi
         if cdi is not None:

@@ -8,7 +8,10 @@ from typing import Any
 
 from safehrc.config import DaemonConfig
 from safehrc.drivers.link import DriveLink
-from safehrc.drivers.spec import BusSpec, DriveSpec, LinkSpec, ReactionSpec
+from safehrc.drivers.od import load_od
+from safehrc.drivers.spec import BusSpec, DriveSpec, LinkSpec, ReactionSpec, TorqueSensorSpec
+from safehrc.drivers.torque_sensor import sensor_object_problem
+from safehrc.errors import ConfigError
 
 
 def link_spec(config: DaemonConfig) -> LinkSpec:
@@ -45,7 +48,33 @@ def link_spec(config: DaemonConfig) -> LinkSpec:
         lockstep=config.loop.clock == "lockstep",
         source=config.source or "<config>",
         reactions=ReactionSpec(**dataclasses.asdict(config.drives.reactions)),
+        torque_sensor=torque_sensor_spec(config),
     )
+
+
+def torque_sensor_spec(config: DaemonConfig) -> TorqueSensorSpec | None:
+    """The joint torque sensors the drives map (``drives.torque_sensor``), None when off.
+
+    Raises ConfigError — key ``cdi.signal`` when the CDI is to run on them, else
+    ``drives.torque_sensor.index`` — when the drives' object dictionary (``drives.dcf``) has
+    no PDO-mappable object for them: the daemon never maps what the drives cannot send."""
+    sensor = config.drives.torque_sensor
+    if not sensor.enabled:
+        return None
+    dcf = config.resolve(config.drives.dcf)
+    key = "cdi.signal" if config.cdi.signal == "sensor" else "drives.torque_sensor.index"
+    for joint in config.joints:
+        problem = sensor_object_problem(load_od(joint.node_id, dcf), sensor.index, sensor.subindex)
+        if problem is not None:
+            where = f"0x{sensor.index:04X}:{sensor.subindex:02X}"
+            raise ConfigError(
+                config.source or "<config>",
+                key,
+                f"drives that map a joint torque sensor's input {where} into a PDO (the "
+                f"object dictionary {config.drives.dcf}: {problem})",
+                config.cdi.signal if key == "cdi.signal" else where,
+            )
+    return TorqueSensorSpec(sensor.index, sensor.subindex, tuple(sensor.nm_per_volt))
 
 
 def link_summary(link: DriveLink, config: DaemonConfig) -> dict[str, Any]:

@@ -12,6 +12,11 @@ import numpy as np
 SIGNALS_N = ("q", "dq_hat", "q_d", "q_r", "dq_r", "tau_c", "tau_ext_hat", "gamma")
 """Per-joint signals recorded each cycle, shape (cycles, n); ``gamma`` is the super-twisting
 controller's adaptive gain γ (zeros for other controllers)."""
+SENSOR_SIGNALS = ("tau_sensor", "tau_ext_sensor")
+"""Per-joint signals of the joint torque sensors, recorded when the drives map them: τ_J as
+decoded from the TPDOs and τ_ext from it (``estimation.make_sensor_observer``) [N·m]."""
+CDI_INPUTS = {"estimate": "tau_ext_hat", "sensor": "tau_ext_sensor"}
+"""The recorded signal the CDI is fed, by ``cdi.signal``: what data sets cut windows from."""
 SIGNALS_1 = (
     "t",
     "mode",
@@ -25,14 +30,15 @@ SIGNALS_1 = (
 
 
 class CycleRecorder:
-    def __init__(self, capacity: int, dof: int, *, ring: bool = False) -> None:
+    def __init__(
+        self, capacity: int, dof: int, *, ring: bool = False, sensor: bool = False
+    ) -> None:
         self.capacity = int(capacity)
         self.dof = dof
         self.ring = ring
         self.count = 0
-        self.data: dict[str, np.ndarray] = {
-            name: np.zeros((self.capacity, dof)) for name in SIGNALS_N
-        }
+        names = SIGNALS_N + SENSOR_SIGNALS if sensor else SIGNALS_N
+        self.data: dict[str, np.ndarray] = {name: np.zeros((self.capacity, dof)) for name in names}
         self.data["t"] = np.zeros(self.capacity)
         self.data["mode"] = np.zeros(self.capacity, dtype=np.int8)
         self.data["compute_us"] = np.zeros(self.capacity, dtype=np.float32)

@@ -58,6 +58,13 @@ class Dataset:
         return self.label != FREE
 
 
+def dataset_signal(meta: dict[str, Any]) -> str:
+    """The signal a data set's windows were cut from: ``meta.signal`` (estimate | sensor); data
+    sets that named it otherwise hold the observer's estimate."""
+    signal = meta.get("signal")
+    return signal if signal in ("estimate", "sensor") else "estimate"
+
+
 def load_dataset(path: str | Path) -> Dataset:
     """Read and check a data set .npz (ConfigError: file, key, expected, got)."""
     name = str(path)

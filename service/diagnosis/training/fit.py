@@ -50,7 +50,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from safehrc.codes import CLASSES, COLLISION, CONTACT, FREE
-from safehrc.diagnosis.training.dataset import Dataset, load_dataset
+from safehrc.diagnosis.training.dataset import Dataset, dataset_signal, load_dataset
 from safehrc.diagnosis.training.gate import detection_gate, early_windows
 from safehrc.errors import ConfigError
 
@@ -438,6 +438,7 @@ def _fit(args: argparse.Namespace, log: Any) -> dict[str, Any]:
             "training split's b-windows and free windows; Laplace α = 1",
         },
         "gate": gate,
+        "signal": dataset_signal(ds.meta),
         "early_windows": args.early_windows,
         "cv_accuracy": cv_score,
         "test_accuracy": float(np.trace(test_conf) / test_conf.sum()),

@@ -1,4 +1,5 @@
-"""Labelled τ̂_d windows of one run, the arrays of a CDI data set (SPEC §3, Sec. 4.2.3).
+"""Labelled windows of the CDI's input signal (``cdi.signal``: τ̂_d, or τ_ext from the joint
+torque sensors), the arrays of a CDI data set (SPEC §3, Sec. 4.2.3).
 
 Windows of L = 300 samples (1 kHz), oldest first, ending at row e: per event, with o the last
 row at or before its onset, e = o + b for b in ``BIASES_MS`` (b = L is the training window);
