@@ -6,8 +6,10 @@ Two phases, as ros2_control's hardware interface (``on_configure`` / ``read`` / 
   setup through the ``canopen`` library (``drivers.setup``: modes of operation 0x6060 = 10
   (CST), the torque limit, producer heartbeat 0x1017, the drive-side safe state, RPDO1 =
   controlword 0x6040 + target torque 0x6071 and TPDO1 = statusword 0x6041 + position actual
-  value 0x6064, both transmission type 1 (synchronous), every other PDO disabled), recorded per
-  drive. Then ``canopen``'s notifier thread is stopped: from here on the cycle owns the bus.
+  value 0x6064 (+ the joint torque sensor's input with ``LinkSpec.torque_sensor``,
+  ``drivers.torque_sensor``), both transmission type 1 (synchronous), every other PDO
+  disabled), recorded per drive. Then ``canopen``'s notifier thread is stopped: from here on
+  the cycle owns the bus.
 * The cycle — ``send_sync()``, ``collect()``, ``write()`` — reads and writes frames itself with
   preallocated arrays and structs: no per-frame callback threads. The CiA 402 state machine is
   stepped once per cycle (``master_step``), never a blocking setter. ``write()`` also sends the
@@ -82,7 +84,8 @@ class DriveLink:
     Per-cycle outputs (preallocated, overwritten every cycle; shapes (n,)):
     ``statusword`` [-], ``position_counts`` [counts], ``q`` [rad], ``fresh`` [bool],
     ``state`` (CiA 402 states), ``missing_streak`` [cycles without this cycle's TPDO, in a
-    row], ``sample_age`` [cycles since the SYNC the newest encoder sample answers].
+    row], ``sample_age`` [cycles since the SYNC the newest encoder sample answers];
+    ``tau_sensor`` [N·m] with joint torque sensors.
 
     Which SYNC a TPDO answers: a drive answers every SYNC with one TPDO (transmission type
     1), in order, so the n-th TPDO of a drive answers the n-th SYNC it saw — counted from its
