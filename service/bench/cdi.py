@@ -356,17 +356,27 @@ def aggregate(per_run: Sequence[dict[str, Any]], period_s: float) -> dict[str, A
     }
 
 
+FREE_FAST_MINUTES = 10.0
+"""Simulated minutes of fast free motion near the torque limits in each free-motion set."""
+
+
 def free_motion_scenarios(config: DaemonConfig, seed: int, minutes: float) -> list[Any]:
     """Held-out free motion: the evaluation stream's trajectories without interactions, and
-    the fast run near the torque limits (``config/scenarios/cdi-free-fast.yaml``)."""
+    ``FREE_FAST_MINUTES`` of fast motion near the torque limits — the planar arm's
+    ``config/scenarios/cdi-free-fast.yaml``; for a spatial arm, runs at the corners of the
+    plant-variation box (``cdi_streams.corner_free_scenarios``, seed ``seed``)."""
     from safehrc.config import PROJECT_ROOT
-    from safehrc.evaluation.cdi_streams import eval_scenarios
+    from safehrc.diagnosis.training.plans import workspace
+    from safehrc.evaluation.cdi_streams import corner_free_scenarios, eval_scenarios
+    from safehrc.models.loader import robot_model
     from safehrc.sim_plant.scenario import load_scenario
 
     runs = [
         dataclasses.replace(s, name="cdi-free", disturbances=())
         for s in eval_scenarios(config, seed=seed, minutes=minutes)
     ]
+    if workspace(config, robot_model(config)) is not None:
+        return [*runs, *corner_free_scenarios(config, seed, FREE_FAST_MINUTES)]
     fast = load_scenario(
         PROJECT_ROOT / "config/scenarios/cdi-free-fast.yaml",
         config.dof,

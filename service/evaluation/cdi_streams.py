@@ -378,5 +378,20 @@ def eval_scenarios(
     return [plan_scenario(p, config.dof, name="cdi-eval") for p in plans]
 
 
+def corner_free_scenarios(
+    config: DaemonConfig, seed: int, minutes: float, *, run_s: float = 120.0
+) -> list[Scenario]:
+    """Held-out free motion at the corners of the plant-variation box: ``corner_plans``'
+    ``fast`` runs (friction at the box's edges, inertia error near ±3 %, torque peaks near
+    ``CORNER_TARGET``) without interactions — where free motion comes closest to the
+    detection gate. Seeds of the corner stream: pass a seed no data set uses."""
+    runs = max(1, math.ceil(minutes * 60.0 / run_s - 1e-9))
+    plans = corner_plans(config, seed, runs, run_s, 1.0, 0.5, 0)
+    return [
+        dataclasses.replace(plan_scenario(p, config.dof, name="cdi-free-corner"), disturbances=())
+        for p in plans
+    ]
+
+
 def default_config_path() -> Path:
     return PROJECT_ROOT / "config" / "planar3.yaml"
