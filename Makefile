@@ -23,7 +23,7 @@ system-deps:
 ## showcase (contact, collision, reset, constraint) and the 7-DoF arm on three CAN buses
 demo: setup
 	$(BIN)/safehrc sim --config config/planar3.yaml --scenario config/scenarios/showcase.yaml --out $(DEMO_OUT)/planar3
-	$(BIN)/safehrc sim --config config/lwr4plus.yaml --scenario config/scenarios/control-lwr4plus-plane.yaml --out $(DEMO_OUT)/lwr4plus
+	$(BIN)/safehrc sim --config config/lwr4plus.yaml --scenario config/scenarios/showcase-lwr4plus.yaml --out $(DEMO_OUT)/lwr4plus
 	$(BIN)/safehrc report $(DEMO_OUT)/planar3 $(DEMO_OUT)/lwr4plus --out $(DEMO_OUT)/report.html
 
 ## layout: the package as Python imports it (safehrc.*, pyproject.toml's package-dir map), as

@@ -47,7 +47,23 @@ controller:                                       # SPEC §4, Sec. 5.5 gains but
   super_twisting: {c: 50, alpha: 6, rho: 50, sigma0: 0.2, kappa: 0.01, gamma_initial: 5,
                    anti_windup: true, feedforward_tau_ext: true}
 constraints:
-  linear: []
+  linear:                                         # the URDF's position limits, 0.05 rad inside:
+                                                  # q_j ≤ upper_j and −q_j ≤ −lower_j (also in
+                                                  # COMPLIANT: a push never takes a joint past them)
+    - {omega: [1, 0, 0, 0, 0, 0, 0], bias: -2.967059728, margin: 0.05}
+    - {omega: [-1, 0, 0, 0, 0, 0, 0], bias: -2.967059728, margin: 0.05}
+    - {omega: [0, 1, 0, 0, 0, 0, 0], bias: -2.094395102, margin: 0.05}
+    - {omega: [0, -1, 0, 0, 0, 0, 0], bias: -2.094395102, margin: 0.05}
+    - {omega: [0, 0, 1, 0, 0, 0, 0], bias: -2.967059728, margin: 0.05}
+    - {omega: [0, 0, -1, 0, 0, 0, 0], bias: -2.967059728, margin: 0.05}
+    - {omega: [0, 0, 0, 1, 0, 0, 0], bias: -2.094395102, margin: 0.05}
+    - {omega: [0, 0, 0, -1, 0, 0, 0], bias: -2.094395102, margin: 0.05}
+    - {omega: [0, 0, 0, 0, 1, 0, 0], bias: -2.967059728, margin: 0.05}
+    - {omega: [0, 0, 0, 0, -1, 0, 0], bias: -2.967059728, margin: 0.05}
+    - {omega: [0, 0, 0, 0, 0, 1, 0], bias: -2.094395102, margin: 0.05}
+    - {omega: [0, 0, 0, 0, 0, -1, 0], bias: -2.094395102, margin: 0.05}
+    - {omega: [0, 0, 0, 0, 0, 0, 1], bias: -2.967059728, margin: 0.05}
+    - {omega: [0, 0, 0, 0, 0, 0, -1], bias: -2.967059728, margin: 0.05}
   cartesian:                                      # a table top at z = 0.35 m: flange z ≥ 0.35 m
     - {link: flange, normal: [0, 0, -1], offset: -0.35, margin: 0.02}
   cartesian_band: 0.02
@@ -56,5 +72,20 @@ task:                                             # hold the start pose (scenari
   segments:
     - {from_s: 0, to_s: 1000000, offset: [0, 0.5, 0, -1.2, 0, 0.8, 0],
        amplitude: [0, 0, 0, 0, 0, 0, 0]}
-cdi: {enabled: false}                             # no 7-DoF CDI model yet
+cdi:                                              # SPEC §3: trained by `safehrc train` (docs/cdi.md)
+  enabled: true
+  model: config/cdi_model_lwr4plus_sensor.npz
+  signal: sensor                                  # τ_ext from the joint torque sensors
+  rule: vote                                      # Algorithm 1 over the last s predictions
+  s: 5
+  collision_votes: 4
+  contact_votes: 2
+  gate: true                                      # classify only above free motion's τ̂_d level
+reaction:                                         # SPEC §3 reaction modes (control/reaction.py)
+  collision: stop                                 # hold the position at detection until a reset
+  contact: compliant                              # admittance (3.50)
+  admittance_kp: 50
+  admittance_kd: 50
+  release_s: 0.5                                  # free this long: the contact is over
+  return_s: 1.0
 supervisor: {tpdo_hold_cycles: 3, overrun_limit: 20}

@@ -3,8 +3,9 @@
 # (sim_plant/contacts.py): 3-D forces at points on links 3–7 and at the end effector (a tool),
 # sized by ISO/TS 15066's body-region limits and bounded by the joints' torque limits, or
 # joint-space torques sized to each joint's limit. Gear friction and rotor inertia: the
-# drives' (no plant.friction here). CDI off in the shipped config: the events only load the
-# arm, which tracks through them.
+# drives' (no plant.friction here). With the shipped config's CDI and reactions on, the first
+# collision stops the arm until a reset; for the CDI's figures over every event see
+# `safehrc bench cdi --config config/lwr4plus.yaml` (reactions report only).
 name: cdi-lwr4plus
 duration_s: 60.0
 seed: 24

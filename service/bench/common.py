@@ -95,7 +95,8 @@ def bench_workload(
     motion of the config's joints — the task q_d = q₀ + A sin(ω t) on every joint (A =
     ``FREE_AMPLITUDE_RAD``, ω = ``FREE_OMEGA_RAD_S``, q₀ = the config task's q_d(0)) in the
     config, and a scenario (written to ``workdir``, ``duration_s`` long) that starts the
-    config's robot on that task, without friction, disturbances or faults."""
+    config's robot on that task, with the robot's own gear friction (the URDF's, which the
+    config's F̂ models), without disturbances or faults."""
     if config.robot == "planar3" and config.dof == 3:
         return config, planar3_scenario
     from safehrc.config import Segment, TaskConfig
@@ -121,7 +122,6 @@ def bench_workload(
         "seed": 0,
         "plant": {
             "initial": {"q": q0, "dq": [FREE_AMPLITUDE_RAD * FREE_OMEGA_RAD_S] * n},
-            "friction": {"coulomb_nm": [0.0] * n, "viscous_nms": [0.0] * n},
             "substeps": 1,
         },
         "task": {"segments": [dataclasses.asdict(segment)]},

@@ -219,7 +219,9 @@ def _progress(log: Any, part: dict[str, Any], total: int, wall0: float) -> None:
     plan = part["plan"]
     log(
         f"run {plan['index'] + 1}/{total} ({plan['family']}, {plan['duration_s']:g} s): "
-        f"{part['counts']} windows, {part['wall_s']:.1f} s; "
+        f"{part['counts']} windows, {part['wall_s']:.1f} s "
+        f"({plan['duration_s'] / part['wall_s']:.1f}x real time; thread CPU "
+        f"{part['cpu_s']:.1f} s, {plan['duration_s'] / max(part['cpu_s'], 1e-9):.1f}x); "
         f"total {time.perf_counter() - wall0:.0f} s"
     )
 
@@ -330,7 +332,7 @@ def _run_and_cut(task: tuple[DaemonConfig, RunPlan, int, int]) -> dict[str, Any]
     from safehrc.evaluation.simulate import run_simulation
 
     config, plan, seed, free_stride_ms = task
-    wall0 = time.perf_counter()
+    wall0, cpu0 = time.perf_counter(), time.thread_time()
     scenario = plan_scenario(plan, config.dof)
     result = run_simulation(passive_config(config), scenario, None, plots=False)
     tel = result.telemetry
@@ -350,6 +352,7 @@ def _run_and_cut(task: tuple[DaemonConfig, RunPlan, int, int]) -> dict[str, Any]
     part["plan"] = plan.describe()
     part["plan"]["events"] = list(result.truth["events"])  # group = base + index here
     part["wall_s"] = time.perf_counter() - wall0
+    part["cpu_s"] = time.thread_time() - cpu0
     return part
 
 

@@ -55,6 +55,6 @@ def test_lockstep_bus_run_equals_the_virtual_bus_run(
             assert value == theirs.truth[key]
             continue
         assert np.asarray(value).tobytes() == np.asarray(theirs.truth[key]).tobytes(), key
-    assert ours.events == theirs.events
+    assert _scrub(ours.events) == _scrub(theirs.events)  # flight records carry compute_us
     dump = json.dumps(_scrub(ours.metrics), sort_keys=True, default=str)
     assert dump == json.dumps(_scrub(theirs.metrics), sort_keys=True, default=str)
