@@ -17,6 +17,10 @@ run holds many events. Figures (SPEC §3 and the CDI's goals):
   diagnoser add), ``delay_split``; and what an ideal sensor would allow: the time until an
   event's *true* external torque first reaches a threshold (``IDEAL_LEVELS_NM``, no noise, no
   observer), ``ideal_delays``;
+* the contacts' (and collisions') delay from the moment their true external torque crosses the
+  gate's level, beside the delay from onset (``crossing_delays``: the part the product
+  controls), and the collisions whose true peak reaches 4 N·m on some joint: the share decided
+  collision and their delay (``strong_collisions``);
 * CDI compute per cycle [µs] (features + forward pass + diagnoser; the daemon's ``diagnose``
   stage and a replay of the step alone);
 * the **baseline**: thresholds on the momentum-observer residual r (K_O = 100 s⁻¹, the way
@@ -45,15 +49,20 @@ import numpy as np
 from safehrc.bench.common import machine_info
 from safehrc.codes import COLLISION, CONTACT, FREE
 from safehrc.config import DaemonConfig, MomentumConfig, ReactionConfig
-from safehrc.diagnosis import gate_rows
+from safehrc.evaluation.cdi_delays import (
+    IDEAL_LEVELS_NM,
+    crossing_delays,
+    delay_split,
+    gate_openings,
+    ideal_delays,
+    strong_collisions,
+    threshold_gate,
+)
 from safehrc.evaluation.cdi_metrics import CDI_AFTER_S, cdi_metrics
 from safehrc.evaluation.signals import align
 from safehrc.runtime.flight_recorder import CDI_INPUTS
 
 BASELINE_K_O = 100.0
-IDEAL_LEVELS_NM = (0.25, 0.5, 1.0, 2.0)
-"""Thresholds [N·m] of the ideal-sensor bound (``ideal_delays``): from far below the shipped
-model's detection gate up to its level."""
 CONTACT_FACTORS = (1.0, 1.25, 1.5, 2.0, 3.0)
 COLLISION_FACTORS = (2.0, 3.0, 4.0, 6.0, 8.0, 12.0)
 DWELL_MS = (0, 10, 20, 40, 80)
@@ -201,17 +210,19 @@ def run_record(config: DaemonConfig, scenario: Any) -> dict[str, Any]:
     )
     residual = replay(make_observer(momentum, model, config.period_s), tel).tau_ext_hat
     events = list(truth.get("events", []))
+    gate = _gate(config)
     return {
         "name": scenario.name,
         "t": tel["t"],
         "decision": tel["cdi_decision"],
         "residual": residual,
         "events": events,
-        "gate_open_s": gate_openings(
-            tel["t"], tel[CDI_INPUTS[config.cdi.signal]], events, _gate(config)
+        "gate_open_s": gate_openings(tel["t"], tel[CDI_INPUTS[config.cdi.signal]], events, gate),
+        "true_cross_s": gate_openings(
+            t_true, tau_true, events, threshold_gate(gate["level_nm"]) if gate else None
         ),
         "ideal_reach_s": {
-            level: gate_openings(t_true, tau_true, events, _threshold(level, tau_true.shape[1]))
+            level: gate_openings(t_true, tau_true, events, threshold_gate([level] * config.dof))
             for level in IDEAL_LEVELS_NM
         },
         "metrics": result.metrics,
@@ -227,100 +238,6 @@ def _gate(config: DaemonConfig) -> dict[str, Any] | None:
     _, meta = read_npz(config.resolve(config.cdi.model))
     gate: dict[str, Any] | None = meta.get("gate")
     return gate
-
-
-def _threshold(level_nm: float, n_joints: int) -> dict[str, Any]:
-    """A one-cycle "gate" at ``level_nm`` on every joint: ``gate_openings`` then gives the first
-    row at which some joint's signal reaches the level."""
-    return {"window_ms": 1e-9, "level_nm": [level_nm] * n_joints}
-
-
-def gate_openings(
-    t: np.ndarray,
-    tau_ext_hat: np.ndarray,
-    events: Sequence[dict[str, Any]],
-    gate: dict[str, Any] | None,
-) -> list[float | None]:
-    """Per event, the first time in [onset, end] at which the runtime's detection gate is open
-    (some joint's |τ̂_d| peak over the last ``gate["window_ms"]`` above its level, NaN counting
-    as open; the cycle's own sample included, as ``OnlineCdi.update``) — None if it never
-    opens, or without a gate. Rows are consecutive cycles of period t[1] − t[0]. The runtime
-    also waits for a full feature window (after its start and after an operator reset); the
-    bench's runs have neither near an event (events from 1.5 s on, reactions report)."""
-    if gate is None or len(t) < 2:
-        return [None] * len(events)
-    width = gate_rows(gate["window_ms"], float(t[1] - t[0]))
-    level = np.asarray(gate["level_nm"], dtype=np.float64)
-    above = (~(np.abs(tau_ext_hat) <= level)).any(axis=1)  # the runtime's "not quiet"
-    # open at row k when some row in (k − width, k] is above: a running count over the window
-    count = np.convolve(above.astype(np.int64), np.ones(width, dtype=np.int64))[: len(t)]
-    is_open = count > 0
-    out: list[float | None] = []
-    for event in events:
-        during = np.flatnonzero((t >= float(event["onset_s"])) & (t <= float(event["end_s"])))
-        hits = during[is_open[during]]
-        out.append(float(t[hits[0]]) if hits.size else None)
-    return out
-
-
-def delay_split(
-    records: Sequence[dict[str, Any]], per_run: Sequence[dict[str, Any]]
-) -> dict[str, Any]:
-    """Per class, over the correctly identified events: onset → gate opening and opening →
-    decision [ms] (median / p95), from ``run_record``'s ``gate_open_s`` and ``cdi_metrics``."""
-    split: dict[str, dict[str, list[float]]] = {
-        k: {"to_gate": [], "gate_to_decision": []} for k in ("collision", "contact")
-    }
-    for record, metrics in zip(records, per_run, strict=True):
-        for opened, e in zip(record["gate_open_s"], metrics["events"], strict=True):
-            if opened is None or e["decision"] != e["truth"] or e["delay_ms"] is None:
-                continue
-            to_gate = (opened - e["t_s"]) * 1e3
-            split[e["truth"]]["to_gate"].append(to_gate)
-            split[e["truth"]]["gate_to_decision"].append(e["delay_ms"] - to_gate)
-
-    def stats(v: list[float]) -> dict[str, float | None]:
-        if not v:
-            return {"median": None, "p95": None}
-        median, p95 = float(np.median(v)), float(np.percentile(v, 95))
-        return {"median": round(median, 3), "p95": round(p95, 3)}
-
-    return {
-        kind: {"events": len(parts["to_gate"]), **{k: stats(v) for k, v in parts.items()}}
-        for kind, parts in split.items()
-    }
-
-
-def ideal_delays(records: Sequence[dict[str, Any]]) -> dict[str, Any]:
-    """Per threshold and class, over all events: onset → the true external torque first reaching
-    the threshold on some joint [ms] (median / p95, the share of the events within 20 and 40 ms,
-    how many never reach it), from ``run_record``'s ``ideal_reach_s`` — a bound no sensor with
-    that threshold beats (a smooth contact needs this long to rise)."""
-
-    def summary(delays: list[float], never: int) -> dict[str, Any]:
-        n = len(delays) + never
-        return {
-            "events": n,
-            "never": never,
-            "median_ms": round(float(np.median(delays)), 3) if delays else None,
-            "p95_ms": round(float(np.percentile(delays, 95)), 3) if delays else None,
-            "within_20ms": round(sum(d <= 20.0 for d in delays) / n, 4) if n else None,
-            "within_40ms": round(sum(d <= 40.0 for d in delays) / n, 4) if n else None,
-        }
-
-    out: dict[str, Any] = {}
-    for level in IDEAL_LEVELS_NM:
-        delays: dict[str, list[float]] = {"collision": [], "contact": []}
-        never = {"collision": 0, "contact": 0}
-        for record in records:
-            reached_at = record["ideal_reach_s"][level]
-            for reached, event in zip(reached_at, record["events"], strict=True):
-                if reached is None:
-                    never[event["kind"]] += 1
-                else:
-                    delays[event["kind"]].append((reached - float(event["onset_s"])) * 1e3)
-        out[f"{level:g}"] = {kind: summary(v, never[kind]) for kind, v in delays.items()}
-    return out
 
 
 def aggregate(per_run: Sequence[dict[str, Any]], period_s: float) -> dict[str, Any]:
@@ -445,6 +362,8 @@ def bench_cdi(
             "held_out": aggregate(held_metrics, period),
             "free_motion": pooled(cdi_decide, free),
             "delay_split": delay_split(held_out, held_metrics),
+            "crossing_delays": crossing_delays(held_out, held_metrics),
+            "strong_collisions": strong_collisions(held_out, held_metrics),
             "ideal_delays": ideal_delays(held_out),
         },
         "baseline": {
@@ -558,6 +477,7 @@ def evaluate_goals(figures: dict[str, Any]) -> list[dict[str, Any]]:
             {"cdi": held["event_accuracy"], "baseline": base["event_accuracy"]},
         ),
     ]
+    goals.extend(encoder_goals(figures))
     if "baseline_equal_alarms" in figures:
         block = figures["baseline_equal_alarms"]
         eq = block["held_out"]
@@ -575,6 +495,43 @@ def evaluate_goals(figures: dict[str, Any]) -> list[dict[str, Any]]:
             )
         )
     return [{"goal": g, "met": bool(m), "value": v} for g, m, v in goals]
+
+
+def encoder_goals(figures: dict[str, Any]) -> list[tuple[str, bool, Any]]:
+    """The encoder-only CDI's goals where the figures hold them: identification, the strong
+    collisions (``strong_collisions``), the collisions' delay, the contacts' delay from their
+    true torque's gate crossing (``crossing_delays``), false alarms apart by kind of run."""
+    cdi = figures["cdi"]
+    strong, crossing = cdi.get("strong_collisions"), cdi.get("crossing_delays")
+    if strong is None or crossing is None:
+        return []
+    held, free = cdi["held_out"], cdi["free_motion"]
+    p95 = held["by_class"]["collision"]["delay_ms_p95"]
+    contact = crossing["contact"]["from_crossing_ms"]
+    return [
+        (
+            "encoder-only: ≥ 97 % identified",
+            (held["event_accuracy"] or 0) >= 0.97,
+            held["event_accuracy"],
+        ),
+        (
+            f"collisions ≥ {strong['peak_nm']:g} N·m: ≥ 99 % decided collision",
+            (strong["collision_share"] or 0) >= 0.99,
+            strong["collision_share"],
+        ),
+        ("collision delay p95 ≤ 15 ms", p95 is not None and p95 <= 15.0, p95),
+        (
+            "contacts from the true torque's gate crossing: median ≤ 20 ms, p95 ≤ 50 ms",
+            (contact["median"] or 1e9) <= 20.0 and (contact["p95"] or 1e9) <= 50.0,
+            contact,
+        ),
+        ("no false alarm in free motion", free["false_alarms"] == 0, free["false_alarms"]),
+        (
+            "≤ 0.5 false alarms / 10 min in the interaction runs' free stretches",
+            (held["false_alarms_per_10min"] or 0) <= 0.5,
+            held["false_alarms_per_10min"],
+        ),
+    ]
 
 
 def print_table(figures: dict[str, Any], log: Callable[[str], None]) -> None:
@@ -607,6 +564,22 @@ def print_table(figures: dict[str, Any], log: Callable[[str], None]) -> None:
             f"CDI {kind}s ({per['events']} correct): onset → gate open median {_fmt(a['median'])}"
             f" / p95 {_fmt(a['p95'])} ms, gate open → decision median {_fmt(b['median'])}"
             f" / p95 {_fmt(b['p95'])} ms"
+        )
+    for kind, per in figures["cdi"].get("crossing_delays", {}).items():
+        a, b = per["from_crossing_ms"], per["from_onset_ms"]
+        log(
+            f"CDI {kind}s ({per['events']} correct, {per['never']} below the gate level): "
+            f"true torque's gate crossing → decision median {_fmt(a['median'])} / p95 "
+            f"{_fmt(a['p95'])} ms; onset → decision median {_fmt(b['median'])} / p95 "
+            f"{_fmt(b['p95'])} ms"
+        )
+    strong = figures["cdi"].get("strong_collisions")
+    if strong:
+        log(
+            f"CDI collisions ≥ {strong['peak_nm']:g} N·m ({strong['events']}): "
+            f"{100 * (strong['collision_share'] or 0):.1f} % decided collision (as contact "
+            f"{strong['as_contact']}, missed {strong['missed']}); delay median "
+            f"{_fmt(strong['delay_ms_median'])} / p95 {_fmt(strong['delay_ms_p95'])} ms"
         )
     for level, per in figures["cdi"].get("ideal_delays", {}).items():
         k = per["contact"]

@@ -92,10 +92,10 @@ def test_the_gate_opens_where_the_runtime_starts_classifying() -> None:
     """bench cdi's delay split: gate_openings gives, per event, the first cycle the runtime's
     detection gate lets through (OnlineCdi.gated False), and delay_split divides each correct
     event's delay there."""
-    from safehrc.bench.cdi import delay_split, gate_openings
     from safehrc.config import PROJECT_ROOT
     from safehrc.diagnosis.classifier import read_npz
     from safehrc.diagnosis.online import OnlineCdi
+    from safehrc.evaluation.cdi_delays import delay_split, gate_openings
 
     model = PROJECT_ROOT / "config/cdi_model.npz"
     gate = read_npz(model)[1]["gate"]
@@ -149,7 +149,12 @@ def test_the_ideal_sensor_bound_is_when_the_true_torque_reaches_each_level() -> 
     """bench cdi's ideal_delays: per level, onset → the first row where some joint's true
     external torque reaches it (a raised-cosine rise of 200 ms to 4 N·m reaches 1 N·m at
     200/π · acos(0.5) ≈ 66.7 ms), the share within 40 ms, and events that never reach it."""
-    from safehrc.bench.cdi import IDEAL_LEVELS_NM, _threshold, gate_openings, ideal_delays
+    from safehrc.evaluation.cdi_delays import (
+        IDEAL_LEVELS_NM,
+        gate_openings,
+        ideal_delays,
+        threshold_gate,
+    )
 
     t = np.arange(4000) * T
     tau = np.zeros((len(t), 2))
@@ -160,7 +165,7 @@ def test_the_ideal_sensor_bound_is_when_the_true_torque_reaches_each_level() -> 
         {"kind": "contact", "onset_s": 1.0, "end_s": 1.5},
         {"kind": "collision", "onset_s": 3.0, "end_s": 3.05},
     ]
-    reach = {lv: gate_openings(t, tau, events, _threshold(lv, 2)) for lv in IDEAL_LEVELS_NM}
+    reach = {lv: gate_openings(t, tau, events, threshold_gate([lv, lv])) for lv in IDEAL_LEVELS_NM}
     out = ideal_delays([{"events": events, "ideal_reach_s": reach}])
     expected = {lv: 1 + int(np.argmax(4.0 * rise >= lv)) for lv in IDEAL_LEVELS_NM}
     assert expected[1.0] == 67
@@ -173,3 +178,69 @@ def test_the_ideal_sensor_bound_is_when_the_true_torque_reaches_each_level() -> 
         "events": 1, "never": 1, "median_ms": None, "p95_ms": None,
         "within_20ms": 0.0, "within_40ms": 0.0,
     }  # fmt: skip
+
+
+def test_a_contact_s_delay_counts_from_its_true_torque_crossing_the_gate() -> None:
+    """bench cdi's crossing_delays: a correct event's decision time minus the first row where
+    its true |τ_d| exceeds the gate's level on some joint (the per-joint levels), beside the
+    delay from onset; events decided before the crossing count negative, events that never
+    cross are only counted, wrong ones are left out."""
+    from safehrc.evaluation.cdi_delays import crossing_delays, gate_openings, threshold_gate
+
+    t, d = _timeline(8.0)
+    level = [2.0, 1.5]
+    tau = np.zeros((len(t), 2))
+    ramp = np.linspace(0.0, 4.0, 401)  # 0.01 N·m a row
+    tau[1000:1401, 1] = ramp  # crosses 1.5 N·m on joint 2 at row 1000 + 151
+    tau[3000:3401, 0] = -ramp  # crosses 2.0 N·m on joint 1 at row 3000 + 201
+    tau[3000:3401, 1] = 1.4  # below joint 2's level, above joint 1's: per-joint levels
+    tau[5000:5400, 0] = 1.9  # never crosses
+    tau[7000:7100, 0] = 5.0  # a collision, crossing at once
+    events = [
+        {"kind": "contact", "onset_s": 1.0, "end_s": 1.8},
+        {"kind": "contact", "onset_s": 3.0, "end_s": 3.8},
+        {"kind": "contact", "onset_s": 5.0, "end_s": 5.8},
+        {"kind": "contact", "onset_s": 6.0, "end_s": 6.8},  # decided collision: not counted
+        {"kind": "collision", "onset_s": 7.0, "end_s": 7.1},
+    ]
+    d[1161:1900] = CONTACT  # 10 ms after the crossing, 161 ms after onset
+    d[3190:3900] = CONTACT  # 11 ms before the crossing (the observer's overshoot)
+    d[5300:5900] = CONTACT
+    d[6100:6200] = COLLISION
+    d[7008:7200] = COLLISION
+    crossed = gate_openings(t, tau, events, threshold_gate(level))
+    assert crossed[:3] == [t[1151], t[3201], None]
+    metrics = cdi_metrics(t, d, events, T)
+    out = crossing_delays([{"true_cross_s": crossed}], [metrics])
+    contact = out["contact"]
+    assert contact["events"] == 2 and contact["never"] == 1
+    assert contact["from_crossing_ms"]["median"] == -0.5  # (10 − 11) / 2
+    assert contact["from_onset_ms"]["median"] == 175.5  # (161 + 190) / 2
+    assert out["collision"]["events"] == 1
+    assert out["collision"]["from_crossing_ms"] == {"median": 8.0, "p95": 8.0}
+
+
+def test_strong_collisions_are_those_whose_true_peak_reaches_the_level_on_a_joint() -> None:
+    """bench cdi's strong_collisions: collisions with some joint's peak_abs_nm ≥ 4 N·m, the
+    share decided collision and their delays; weaker collisions and contacts are left out."""
+    from safehrc.evaluation.cdi_delays import strong_collisions
+
+    t, d = _timeline(6.0)
+    truth = [
+        {"kind": "collision", "onset_s": 1.0, "end_s": 1.1, "peak_abs_nm": [0.5, 4.0, 0.0]},
+        {"kind": "collision", "onset_s": 2.0, "end_s": 2.1, "peak_abs_nm": [11.0, 0.0, 2.0]},
+        {"kind": "collision", "onset_s": 3.0, "end_s": 3.1, "peak_abs_nm": [3.9, 3.9, 3.9]},
+        {"kind": "contact", "onset_s": 4.0, "end_s": 4.8, "peak_abs_nm": [9.0, 0.0, 0.0]},
+        {"kind": "collision", "onset_s": 5.0, "end_s": 5.1, "peak_abs_nm": [6.0, 0.0, 0.0]},
+    ]
+    d[1006:1200] = COLLISION
+    d[2004:2010] = CONTACT  # an early contact decision: the dangerous mistake
+    d[2010:2200] = COLLISION
+    d[3005:3200] = CONTACT  # weak: not counted
+    d[4100:4900] = CONTACT
+    d[5012:5200] = COLLISION
+    metrics = cdi_metrics(t, d, truth, T)
+    out = strong_collisions([{"events": truth}], [metrics])
+    assert out["events"] == 3 and out["as_collision"] == 2 and out["as_contact"] == 1
+    assert out["missed"] == 0 and out["collision_share"] == round(2 / 3, 4)
+    assert out["delay_ms_median"] == 9.0 and out["delay_ms_p95"] == 11.7
