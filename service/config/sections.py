@@ -325,6 +325,16 @@ class CdiConfig:
     min_confidence: float = param(
         0.0, ge=0, le=1, doc="bayes: a collision/contact below this posterior stays free"
     )
+    contact_hold_ms: float = param(
+        0.0,
+        ge=0,
+        le=100,
+        units="ms",
+        doc="no contact decision while the run of non-free predictions is younger than this; a "
+        "collision may be decided at once (a collision's first predictions often read contact, "
+        "and a collision decided as contact leaves a person pushed by a compliant arm, while a "
+        "contact decided late only waits)",
+    )
     gate: bool = param(
         True,
         doc="classify only windows whose recent |τ̂_d| peak exceeds free motion's level (the "

@@ -49,6 +49,7 @@ class CompiledDiagnoser:
         self.collision_votes = reference.collision_votes
         self.contact_votes = reference.contact_votes
         self.min_confidence = reference.min_confidence
+        self.contact_hold_ms = reference.contact_hold_ms
         self.period_ms = reference.period_ms
         self.window_ms = reference.window_ms
         by_ms = np.array(reference._by_ms, dtype=np.float64)  # (l + 1, 3, 3)
@@ -64,6 +65,7 @@ class CompiledDiagnoser:
         fl[k.DF_PERIOD_MS] = self.period_ms
         fl[k.DF_LAG : k.DF_LAG + 2] = self.model.onset_lag_ms
         fl[k.DF_MIN_CONFIDENCE] = self.min_confidence
+        fl[k.DF_CONTACT_HOLD] = self.contact_hold_ms
         fl[k.DF_PRIOR : k.DF_PRIOR + 3] = self._prior
         fl[k.DF_FREE_ROW : k.DF_FREE_ROW + 3] = reference._free_row
         fl[k.DF_STEADY : k.DF_STEADY + 9] = np.ravel(self._steady)

@@ -10,6 +10,12 @@ dissertation's Tab. 4.3, SPEC erratum 5).
 Rule ``"vote"`` is Algorithm 1 (s = 5): collision if ≥ 4 of the s predictions are collision,
 else contact if ≥ 2 are contact, else free; its ι is the same posterior of the chosen class.
 
+Contact hold (``contact_hold_ms``, either rule): while the current run of non-free predictions
+is younger than the hold, a contact decision stays free and a collision is decided as soon as
+the rule gives it. The two mistakes do not cost the same: a collision decided as contact leaves
+a person pushed by a compliant arm, a contact decided as collision stops the arm, and a contact
+decided a few ms later only waits — and a collision's first predictions often read contact.
+
 The bias b at runtime (the dissertation treats it as a given parameter) is *estimated*: a run
 starts at the first non-free prediction after the window R was all free, and ends when R is all
 free again (s free predictions in a row). While a run is on, the hypothesis "C began lag_C
@@ -151,6 +157,7 @@ class OnlineDiagnoser:
         collision_votes: int = 4,
         contact_votes: int = 2,
         min_confidence: float = 0.0,
+        contact_hold_ms: float = 0.0,
     ) -> None:
         problem = model.check()
         if problem:
@@ -163,6 +170,7 @@ class OnlineDiagnoser:
         self.collision_votes = collision_votes
         self.contact_votes = contact_votes
         self.min_confidence = min_confidence
+        self.contact_hold_ms = contact_hold_ms
         self.period_ms = period_s * 1e3
         self.window_ms = window * self.period_ms
         self._lik = [[list(row) for row in m] for m in model.likelihood]
@@ -258,6 +266,8 @@ class OnlineDiagnoser:
                     kappa = c
             if kappa != FREE and post[kappa] < self.min_confidence:
                 kappa = FREE
+        if kappa == CONTACT and 0.0 <= self.bias_ms < self.contact_hold_ms:
+            kappa = FREE  # the run is too young to rule out a collision
         self.decision = kappa
         self.confidence = post[kappa]
         return kappa

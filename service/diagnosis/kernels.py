@@ -124,7 +124,8 @@ DF_POSTERIOR = 6  # (3,)
 DF_PRIOR = 9  # (3,)
 DF_FREE_ROW = 12  # p(r | free) (3,)
 DF_STEADY = 15  # p(r | C) at b = l, (3, 3) row-major
-DF_BY_MS = 24  # p(r | C, b) for every whole ms b in [0, l], (l + 1, 3, 3)
+DF_CONTACT_HOLD = 24  # [ms]: no contact decision while the run is younger
+DF_BY_MS = 25  # p(r | C, b) for every whole ms b in [0, l], (l + 1, 3, 3)
 
 
 @njit(cache=True, nogil=True)
@@ -292,7 +293,8 @@ def window_features(
 def diagnose(fl: np.ndarray, it: np.ndarray, prediction: int) -> int:  # pragma: no cover
     """``OnlineDiagnoser.update`` over the sections ``fl`` / ``it`` (D_*, DF_*): add the
     prediction r (class code) to the ring, estimate the run's bias, the posterior
-    (4.4)–(4.5) and κ* (4.6) or Algorithm 1's vote; returns κ* (ι at fl[DF_CONFIDENCE])."""
+    (4.4)–(4.5) and κ* (4.6) or Algorithm 1's vote, a contact held free while the run is
+    younger than fl[DF_CONTACT_HOLD]; returns κ* (ι at fl[DF_CONFIDENCE])."""
     s = it[D_S]
     pos = it[D_POS]
     it[D_RING + pos] = prediction
@@ -363,6 +365,8 @@ def diagnose(fl: np.ndarray, it: np.ndarray, prediction: int) -> int:  # pragma:
                 kappa = c
         if kappa != FREE and fl[DF_POSTERIOR + kappa] < fl[DF_MIN_CONFIDENCE]:
             kappa = FREE
+    if kappa == CONTACT and fl[DF_BIAS_MS] >= 0.0 and fl[DF_BIAS_MS] < fl[DF_CONTACT_HOLD]:
+        kappa = FREE  # the run is too young to rule out a collision
     it[D_DECISION] = kappa
     fl[DF_CONFIDENCE] = fl[DF_POSTERIOR + kappa]
     return kappa

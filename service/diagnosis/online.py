@@ -119,10 +119,12 @@ class OnlineCdi:
         rule: Rule = "bayes"
         votes = (4, 2)
         min_confidence = 0.0
+        contact_hold_ms = 0.0
         if config is not None:
             s, rule = config.s, config.rule
             votes = (config.collision_votes, config.contact_votes)
             min_confidence = config.min_confidence
+            contact_hold_ms = config.contact_hold_ms
         diagnoser = OnlineDiagnoser(
             dmodel,
             period_s,
@@ -132,6 +134,7 @@ class OnlineCdi:
             collision_votes=votes[0],
             contact_votes=votes[1],
             min_confidence=min_confidence,
+            contact_hold_ms=contact_hold_ms,
         )
         use_gate = config.gate if config is not None else True
         return cls(meta, forward, diagnoser, features, use_gate, backend)

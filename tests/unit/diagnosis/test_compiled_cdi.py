@@ -146,8 +146,9 @@ def _drive(jit: OnlineCdi, ref: OnlineCdi, steps: list[Step]) -> Iterator[int]:
         CONFIG.cdi,
         dataclasses.replace(CONFIG.cdi, rule="bayes", gate=False, min_confidence=0.9),
         dataclasses.replace(CONFIG.cdi, rule="bayes", s=3),
+        dataclasses.replace(CONFIG.cdi, contact_hold_ms=10.0),
     ],
-    ids=["shipped-vote-gate", "bayes-threshold-no-gate", "bayes-s3"],
+    ids=["shipped-vote-gate", "bayes-threshold-no-gate", "bayes-s3", "vote-contact-hold"],
 )
 def test_compiled_cycle_equals_the_reference_on_a_lockstep_run(
     lockstep_steps: list[Step], cdi_config: CdiConfig
@@ -266,6 +267,8 @@ def _model(lag: tuple[float, float] = (4.0, 60.0)) -> DiagnoserModel:
         {"rule": "bayes", "min_confidence": 0.8, "s": 7},
         {"rule": "vote"},
         {"rule": "vote", "s": 3, "collision_votes": 2, "contact_votes": 1},
+        {"rule": "vote", "contact_hold_ms": 12.0},
+        {"rule": "bayes", "contact_hold_ms": 7.0},
     ],
 )
 def test_compiled_diagnoser_equals_the_reference(knobs: dict[str, Any]) -> None:

@@ -148,6 +148,29 @@ def test_vote_rule_and_its_confidence() -> None:
     assert d.decision == F  # R = (F, K, F, F, F)
 
 
+def test_contact_hold_lets_a_collision_that_starts_as_contact_be_decided_collision() -> None:
+    """A collision whose first predictions read contact (K K K K C C C C): Algorithm 1 decides
+    contact at the second K; with the contact hold no contact is decided while the run is
+    younger than the hold, so the fourth C decides collision. A contact is decided at the
+    hold's end, and a collision is never held."""
+
+    def decisions(series: list[int], hold_ms: float) -> list[int]:
+        d = OnlineDiagnoser(model(), 0.001, 300, rule="vote", contact_hold_ms=hold_ms)
+        return [d.update(r) for r in series]
+
+    collision = [F, K, K, K, K, C, C, C, C, F]
+    assert decisions(collision, 0.0)[2] == K
+    held = decisions(collision, 7.0)
+    assert held[:8] == [F] * 8 and held[8] == C  # the fourth C at run age 7 ms
+    assert decisions(collision, 6.0)[7] == K  # a hold of 6 ms ends at age 6 ms: contact
+    contact = [F] + [K] * 12
+    assert decisions(contact, 6.0) == [F] * 7 + [K] * 6  # the run's age reaches 6 ms
+    strike = [F] + [C] * 6
+    assert decisions(strike, 50.0) == decisions(strike, 0.0)
+    bayes = OnlineDiagnoser(model(), 0.001, 300, rule="bayes", contact_hold_ms=1e9)
+    assert K not in [bayes.update(r) for r in contact]
+
+
 def test_min_confidence_keeps_weak_decisions_free() -> None:
     strict = OnlineDiagnoser(model(), period_s=0.001, window=300, s=5, min_confidence=0.999)
     loose = OnlineDiagnoser(model(), period_s=0.001, window=300, s=5)
