@@ -20,7 +20,9 @@ run holds many events. Figures (SPEC §3 and the CDI's goals):
 * the contacts' (and collisions') delay from the moment their true external torque crosses the
   gate's level, beside the delay from onset (``crossing_delays``: the part the product
   controls), and the collisions whose true peak reaches 4 N·m on some joint: the share decided
-  collision and their delay (``strong_collisions``);
+  collision and their delay (``strong_collisions``); and the events the reactions would stop
+  the arm for: a first collision decision, or one within ``reaction.collision_upgrade_s`` of a
+  first contact decision (``reaction_stops``);
 * CDI compute per cycle [µs] (features + forward pass + diagnoser; the daemon's ``diagnose``
   stage and a replay of the step alone);
 * the **baseline**: thresholds on the momentum-observer residual r (K_O = 100 s⁻¹, the way
@@ -37,7 +39,6 @@ run holds many events. Figures (SPEC §3 and the CDI's goals):
 from __future__ import annotations
 
 import dataclasses
-import itertools
 import os
 import time
 from collections.abc import Callable, Sequence
@@ -46,8 +47,8 @@ from typing import Any, Literal
 
 import numpy as np
 
+from safehrc.bench.cdi_baseline import tune_baseline
 from safehrc.bench.common import machine_info
-from safehrc.codes import COLLISION, CONTACT, FREE
 from safehrc.config import DaemonConfig, MomentumConfig, ReactionConfig
 from safehrc.evaluation.cdi_delays import (
     IDEAL_LEVELS_NM,
@@ -55,113 +56,15 @@ from safehrc.evaluation.cdi_delays import (
     delay_split,
     gate_openings,
     ideal_delays,
+    reaction_stops,
     strong_collisions,
     threshold_gate,
 )
-from safehrc.evaluation.cdi_metrics import CDI_AFTER_S, cdi_metrics
+from safehrc.evaluation.cdi_metrics import cdi_metrics
 from safehrc.evaluation.signals import align
 from safehrc.runtime.flight_recorder import CDI_INPUTS
 
 BASELINE_K_O = 100.0
-CONTACT_FACTORS = (1.0, 1.25, 1.5, 2.0, 3.0)
-COLLISION_FACTORS = (2.0, 3.0, 4.0, 6.0, 8.0, 12.0)
-DWELL_MS = (0, 10, 20, 40, 80)
-GOALS = {
-    "event_accuracy": 0.996,
-    "delay_ms_median": 20.0,
-    "delay_ms_p95": 40.0,
-    "false_alarms_per_10min": 1.0,
-    "compute_us_p99": 60.0,
-}
-
-
-# ----------------------------------------------------------------------------- baseline
-def threshold_decisions(
-    r: np.ndarray, contact_nm: np.ndarray, collision_nm: np.ndarray, dwell_cycles: int
-) -> np.ndarray:
-    """Causal per-cycle decisions (rows,) of the threshold baseline on residuals r (rows, n)."""
-    above = np.abs(r)
-    collision = (above > collision_nm).any(axis=1)
-    contact_raw = (above > contact_nm).any(axis=1)
-    if dwell_cycles > 0:
-        # run length of consecutive contact-level cycles, vectorised: index − last reset index
-        idx = np.arange(len(contact_raw))
-        resets = np.where(contact_raw, -1, idx)
-        last_reset = np.maximum.accumulate(np.where(resets >= 0, resets, -1))
-        run = idx - last_reset
-        contact = contact_raw & (run >= dwell_cycles)
-    else:
-        contact = contact_raw
-    out = np.full(len(r), FREE, dtype=np.int8)
-    out[contact] = CONTACT
-    out[collision] = COLLISION
-    return out
-
-
-FREE_LEVEL_QUANTILE = 0.999
-SETTLED_S = 1.0
-"""Rows before this are the observers' start-up (no event is drawn before 1.5 s)."""
-
-
-def free_level(r: np.ndarray, t: np.ndarray, events: Sequence[dict[str, Any]]) -> np.ndarray:
-    """The ``FREE_LEVEL_QUANTILE`` quantile of |r_j| over the free rows after start-up
-    (outside every [onset, end + CDI_AFTER_S]), per joint — what free motion reaches."""
-    free = t >= SETTLED_S
-    for e in events:
-        free &= ~((t >= e["onset_s"]) & (t <= e["end_s"] + CDI_AFTER_S))
-    if not free.any():
-        return np.zeros(r.shape[1])
-    return np.quantile(np.abs(r[free]), FREE_LEVEL_QUANTILE, axis=0)
-
-
-@dataclasses.dataclass(frozen=True)
-class Baseline:
-    contact_nm: tuple[float, ...]
-    collision_nm: tuple[float, ...]
-    dwell_ms: int
-    contact_factor: float
-    collision_factor: float
-
-    def decide(self, r: np.ndarray, period_s: float) -> np.ndarray:
-        return threshold_decisions(
-            r,
-            np.asarray(self.contact_nm),
-            np.asarray(self.collision_nm),
-            round(self.dwell_ms * 1e-3 / period_s),
-        )
-
-
-def tune_baseline(
-    runs: Sequence[dict[str, Any]], period_s: float, alarm_budget: float | None = None
-) -> tuple[Baseline, float]:
-    """The grid's best factors and dwell for event accuracy on ``runs`` (ties: fewer alarms).
-
-    ``alarm_budget`` [false alarms per 10 min of free motion]: only settings within it compete
-    (a comparison at equal false alarms); when none is, the one with the fewest alarms."""
-    peak = np.max([free_level(r["residual"], r["t"], r["events"]) for r in runs], axis=0)
-    best: tuple[tuple[bool, float, int], float, Baseline] | None = None
-    for fc, fk, dwell in itertools.product(CONTACT_FACTORS, COLLISION_FACTORS, DWELL_MS):
-        if fk <= fc:
-            continue
-        base = Baseline(tuple(peak * fc), tuple(peak * fk), dwell, fc, fk)
-        correct = total = alarms = 0
-        free_minutes = 0.0
-        for run in runs:
-            m = cdi_metrics(
-                run["t"], base.decide(run["residual"], period_s), run["events"], period_s
-            )
-            correct += sum(e["decision"] == e["truth"] for e in m["events"])
-            total += len(m["events"])
-            alarms += m["false_alarms"]
-            free_minutes += m["free_minutes"]
-        score = correct / max(1, total)
-        rate = 10.0 * alarms / free_minutes if free_minutes else 0.0
-        within = alarm_budget is None or rate <= alarm_budget
-        key = (within, score if within else -rate, -alarms)
-        if best is None or key > best[0]:
-            best = (key, score, base)
-    assert best is not None
-    return best[2], best[1]
 
 
 # ------------------------------------------------------------------------------- runs
@@ -364,6 +267,7 @@ def bench_cdi(
             "delay_split": delay_split(held_out, held_metrics),
             "crossing_delays": crossing_delays(held_out, held_metrics),
             "strong_collisions": strong_collisions(held_out, held_metrics),
+            "reaction_stops": reaction_stops(held_out, config.reaction.collision_upgrade_s),
             "ideal_delays": ideal_delays(held_out),
         },
         "baseline": {
@@ -503,7 +407,8 @@ def encoder_goals(figures: dict[str, Any]) -> list[tuple[str, bool, Any]]:
     true torque's gate crossing (``crossing_delays``), false alarms apart by kind of run."""
     cdi = figures["cdi"]
     strong, crossing = cdi.get("strong_collisions"), cdi.get("crossing_delays")
-    if strong is None or crossing is None:
+    stops = cdi.get("reaction_stops")
+    if strong is None or crossing is None or stops is None:
         return []
     held, free = cdi["held_out"], cdi["free_motion"]
     p95 = held["by_class"]["collision"]["delay_ms_p95"]
@@ -520,6 +425,11 @@ def encoder_goals(figures: dict[str, Any]) -> list[tuple[str, bool, Any]]:
             strong["collision_share"],
         ),
         ("collision delay p95 ≤ 15 ms", p95 is not None and p95 <= 15.0, p95),
+        (
+            f"collisions ≥ {strong['peak_nm']:g} N·m: ≥ 99 % stopped by the reactions",
+            (stops["strong_collision"]["share"] or 0) >= 0.99,
+            stops["strong_collision"]["share"],
+        ),
         (
             "contacts from the true torque's gate crossing: median ≤ 20 ms, p95 ≤ 50 ms",
             (contact["median"] or 1e9) <= 20.0 and (contact["p95"] or 1e9) <= 50.0,
@@ -580,6 +490,16 @@ def print_table(figures: dict[str, Any], log: Callable[[str], None]) -> None:
             f"{100 * (strong['collision_share'] or 0):.1f} % decided collision (as contact "
             f"{strong['as_contact']}, missed {strong['missed']}); delay median "
             f"{_fmt(strong['delay_ms_median'])} / p95 {_fmt(strong['delay_ms_p95'])} ms"
+        )
+    stops = figures["cdi"].get("reaction_stops")
+    if stops:
+        c, s, k = stops["collision"], stops["strong_collision"], stops["contact"]
+        log(
+            f"CDI as the reactions act (a collision decision within {stops['upgrade_s']:g} s of "
+            f"a contact one stops the arm): collisions stopped {c['stopped']}/{c['events']}, "
+            f"≥ {stops['peak_nm']:g} N·m {s['stopped']}/{s['events']} (delay median "
+            f"{_fmt(s['delay_ms_median'])} / p95 {_fmt(s['delay_ms_p95'])} ms); contacts "
+            f"stopped {k['stopped']}/{k['events']}"
         )
     for level, per in figures["cdi"].get("ideal_delays", {}).items():
         k = per["contact"]

@@ -1,7 +1,8 @@
 """Where an event's detection delay goes (``safehrc bench cdi``): onset → the detection gate's
 opening → the decision, the same from the moment the event's *true* external torque crosses
 the gate's level (what the observer and the classifier add on top of the event's own rise),
-an ideal sensor's bound, and the collisions strong enough that missing one matters.
+an ideal sensor's bound, the collisions strong enough that missing one matters, and which
+events the reactions would stop the arm for.
 
 Inputs are ``bench.cdi.run_record``'s per-run records (``events`` with ``peak_abs_nm``,
 ``gate_open_s``, ``true_cross_s``, ``ideal_reach_s``) beside each run's ``cdi_metrics``
@@ -15,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from safehrc.codes import COLLISION, FREE
 from safehrc.diagnosis import gate_rows
 
 IDEAL_LEVELS_NM = (0.25, 0.5, 1.0, 2.0)
@@ -177,4 +179,56 @@ def ideal_delays(records: Sequence[dict[str, Any]]) -> dict[str, Any]:
                 else:
                     delays[event["kind"]].append((reached - float(event["onset_s"])) * 1e3)
         out[f"{level:g}"] = {kind: summary(v, never[kind]) for kind, v in delays.items()}
+    return out
+
+
+def stop_time(
+    t: np.ndarray, decision: np.ndarray, event: dict[str, Any], upgrade_s: float
+) -> float | None:
+    """When the reactions (``control.reaction``) would stop the arm for this event: at its
+    first non-free decision if that is collision, or at the first collision decision within
+    ``upgrade_s`` of a first contact decision (``reaction.collision_upgrade_s``: the arm went
+    COMPLIANT and is then stopped); None when they would not. Decisions as ``cdi_metrics``
+    reads them (rows of ``t``, class codes)."""
+    during = np.flatnonzero((t >= float(event["onset_s"])) & (t <= float(event["end_s"])))
+    first = during[decision[during] != FREE]
+    if not first.size:
+        return None
+    i0 = int(first[0])
+    if decision[i0] == COLLISION:
+        return float(t[i0])
+    window = np.flatnonzero((t >= t[i0]) & (t < t[i0] + upgrade_s - 1e-9))
+    hits = window[decision[window] == COLLISION]
+    return float(t[hits[0]]) if hits.size else None
+
+
+def reaction_stops(
+    records: Sequence[dict[str, Any]],
+    upgrade_s: float,
+    peak_nm: float = STRONG_COLLISION_NM,
+) -> dict[str, Any]:
+    """Per class — and for the collisions whose true peak reaches ``peak_nm`` — how many events
+    the reactions would stop the arm for (``stop_time``) and the delay from onset of those
+    stops [ms] (median / p95). A stopped collision is the safe outcome even when its first
+    decision was contact; a stopped contact only halts the arm. From ``run_record``'s ``t``,
+    ``decision`` and ``events`` (report mode: the decisions never acted on the runs)."""
+    groups: dict[str, list[float | None]] = {"collision": [], "strong_collision": [], "contact": []}
+    for record in records:
+        for event in record["events"]:
+            stop = stop_time(record["t"], record["decision"], event, upgrade_s)
+            delay = None if stop is None else (stop - float(event["onset_s"])) * 1e3
+            groups[event["kind"]].append(delay)
+            if event["kind"] == "collision" and max(event["peak_abs_nm"], default=0.0) >= peak_nm:
+                groups["strong_collision"].append(delay)
+    out: dict[str, Any] = {"upgrade_s": upgrade_s, "peak_nm": peak_nm}
+    for name, delays in groups.items():
+        stopped = [d for d in delays if d is not None]
+        stats = _stats(stopped)
+        out[name] = {
+            "events": len(delays),
+            "stopped": len(stopped),
+            "share": round(len(stopped) / len(delays), 4) if delays else None,
+            "delay_ms_median": stats["median"],
+            "delay_ms_p95": stats["p95"],
+        }
     return out

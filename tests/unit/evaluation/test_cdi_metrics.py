@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from safehrc.bench.cdi import aggregate, threshold_decisions
+from safehrc.bench.cdi import aggregate
+from safehrc.bench.cdi_baseline import threshold_decisions
 from safehrc.evaluation.cdi_metrics import cdi_metrics
 
 T = 0.001
@@ -62,7 +63,7 @@ def test_the_baseline_tuned_within_an_alarm_budget_keeps_it():
     """Free motion with short bumps (0.6 N·m, 30 ms, every 4 s) and weak contacts (0.45 N·m,
     0.8 s): catching the contacts needs a level below the bumps — false alarms. Tuned for
     accuracy alone the baseline takes them; within a budget of 0 alarms it may not."""
-    from safehrc.bench.cdi import tune_baseline
+    from safehrc.bench.cdi_baseline import tune_baseline
     from safehrc.evaluation.cdi_metrics import cdi_metrics
 
     period = 1e-3
@@ -244,3 +245,37 @@ def test_strong_collisions_are_those_whose_true_peak_reaches_the_level_on_a_join
     assert out["events"] == 3 and out["as_collision"] == 2 and out["as_contact"] == 1
     assert out["missed"] == 0 and out["collision_share"] == round(2 / 3, 4)
     assert out["delay_ms_median"] == 9.0 and out["delay_ms_p95"] == 11.7
+
+
+def test_the_reactions_stop_a_collision_first_decided_contact_within_the_upgrade_window() -> None:
+    """bench cdi's reaction_stops: an event stops the arm at its first decision if that is
+    collision, or at a collision decision within collision_upgrade_s of a first contact one
+    (the arm went COMPLIANT, then STOPPED); a later one, or none, does not stop it."""
+    from safehrc.evaluation.cdi_delays import reaction_stops, stop_time
+
+    t, d = _timeline(6.0)
+    events = [
+        {"kind": "collision", "onset_s": 1.0, "end_s": 1.1, "peak_abs_nm": [6.0, 0.0]},
+        {"kind": "collision", "onset_s": 2.0, "end_s": 2.1, "peak_abs_nm": [0.0, 11.0]},
+        {"kind": "collision", "onset_s": 3.0, "end_s": 3.1, "peak_abs_nm": [5.0, 0.0]},
+        {"kind": "collision", "onset_s": 4.0, "end_s": 4.1, "peak_abs_nm": [2.0, 0.0]},
+        {"kind": "contact", "onset_s": 5.0, "end_s": 5.8, "peak_abs_nm": [8.0, 0.0]},
+    ]
+    d[1007:1100] = COLLISION  # stopped at once, 7 ms
+    d[2004:2010] = CONTACT  # K K K K K K, then C: stopped 6 ms after going compliant
+    d[2010:2100] = COLLISION
+    d[3005:3025] = CONTACT  # the collision decision comes 20 ms after: too late for 15 ms
+    d[3025:3100] = COLLISION
+    d[4050:4100] = CONTACT  # a weak collision decided contact, never stopped
+    d[5100:5110] = CONTACT  # a contact that flickers to collision: the arm stops
+    d[5110:5120] = COLLISION
+    d[5120:5800] = CONTACT
+    assert stop_time(t, d, events[1], 0.015) == t[2010]
+    assert stop_time(t, d, events[2], 0.015) is None
+    assert stop_time(t, d, events[2], 0.021) == t[3025]
+    out = reaction_stops([{"t": t, "decision": d, "events": events}], 0.015)
+    assert out["collision"] == {
+        "events": 4, "stopped": 2, "share": 0.5, "delay_ms_median": 8.5, "delay_ms_p95": 9.85,
+    }  # fmt: skip
+    assert out["strong_collision"]["events"] == 3 and out["strong_collision"]["stopped"] == 2
+    assert out["contact"]["stopped"] == 1 and out["contact"]["delay_ms_median"] == 110.0
