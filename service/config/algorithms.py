@@ -56,6 +56,15 @@ class IsmoConfig:
     step_capture_tau_s: float = param(
         0.02, units="s", gt=0, doc="time constant of the band's return after a capture"
     )
+    step_reversal_s: float = param(
+        0.0,
+        units="s",
+        ge=0,
+        le=0.1,
+        doc="after a joint's x̂2 changes sign, its step filter restarts from d̂ every period for "
+        "this long (the output is d̂): the plant's Coulomb friction flips there, at the "
+        "motion's peak acceleration; 0 = off",
+    )
     smooth_band_rad_s2: float = param(
         0.2, units="rad/s²", ge=0, doc="leash of the output smoother around d̂; 0 = off"
     )

@@ -67,6 +67,11 @@ largest |d̂_fast − d̂| that fast free motion reaches (``cdi-free-fast``), so
 triggers it; capturing at the step band itself would fire in free motion and feed τ̂_d jumps
 to the CDI's detection gate.
 
+**Reversal restart** (``step_reversal_s`` > 0): for that long after a joint's x̂2 changes sign,
+its fast filter restarts from d̂ every period (the output is d̂): the plant's Coulomb friction,
+absent from F̂, flips there at the motion's peak acceleration, a step the step stage would
+pass with its overshoot. Off, nothing changes, bit for bit.
+
 **Output smoothing** (``smooth_band_rad_s2`` > 0; on by default, with the trend): the output
 then passes a slow filter (``smooth_tau_s``) held on a leash of ±band around it per joint:
 while the estimate only wanders by quantisation noise the output is the slow filter's, and
@@ -143,23 +148,12 @@ def thesis_gains(**changes: object) -> IsmoConfig:
     alone, no feedback, no step tracking, x̂(0) = 0; τ_f (not given) 5 ms. ``changes``
     override fields (e.g. ``discretization="implicit"``)."""
     base: dict[str, Any] = {
-        "epsilon_s": 190.0,
-        "rho_s": 240.0,
-        "alpha_s": 10.0,
-        "gamma1": 112.0,
-        "gamma2": 175.0,
-        "delta_e": 0.2,
-        "delta_s": 0.1,
-        "delta_u": 0.3,
-        "tau_f_s": 0.005,
-        "discretization": "euler",
-        "equivalent_control": "v2",
-        "feedback": False,
-        "step_band_rad_s2": 0.0,
-        "step_capture_band_rad_s2": 0.0,
-        "smooth_band_rad_s2": 0.0,
+        "epsilon_s": 190.0, "rho_s": 240.0, "alpha_s": 10.0, "gamma1": 112.0, "gamma2": 175.0,
+        "delta_e": 0.2, "delta_s": 0.1, "delta_u": 0.3, "tau_f_s": 0.005,
+        "discretization": "euler", "equivalent_control": "v2", "feedback": False,
+        "step_band_rad_s2": 0.0, "step_capture_band_rad_s2": 0.0, "smooth_band_rad_s2": 0.0,
         "initial": "zero",
-    }
+    }  # fmt: skip
     base.update(changes)
     return dataclasses.replace(IsmoConfig(), **base)
 
@@ -268,6 +262,7 @@ class IntegralSlidingModeObserver:
     d_hat: Vector  # d̂ of (3.15) [rad/s²]
     d_fast: Vector
     step_width: Vector  # the step stage's band now [rad/s²]
+    step_hold: Vector  # periods left of the step stage's restart after a reversal
     d_out: Vector  # the output d̂ (after the output filters)
     d_slope: Vector  # the smoother's trend [rad/s² per period]
     _x2: Vector  # x̂2 [rad/s] (the compiled path: ``dq_hat`` itself)
@@ -299,6 +294,7 @@ class IntegralSlidingModeObserver:
         self._c_fast = float(g.step_lead)
         self.capture_band = float(g.step_capture_band_rad_s2) if self.step_band > 0 else 0.0
         self.capture_gain = 1.0 - math.exp(-self.period_s / g.step_capture_tau_s)
+        self.reversal_periods = float(round(g.step_reversal_s / self.period_s))
         self.smooth_band = float(g.smooth_band_rad_s2)
         self.smooth_gain = 1.0 - math.exp(-self.period_s / g.smooth_tau_s)
         trend = g.smooth_trend_tau_s
@@ -332,13 +328,13 @@ class IntegralSlidingModeObserver:
             k.A_F: self.filter_gain, k.A_S: self.step_gain, k.BAND: self.step_band,
             k.C_FAST: self._c_fast, k.CAPTURE: self.capture_band, k.A_C: self.capture_gain,
             k.A_O: self.smooth_gain, k.BAND_O: self.smooth_band, k.A_B: self.trend_gain,
-            k.RESYNC_MAX: RESYNC_MAX_BAND_ACCEL,
+            k.RESYNC_MAX: RESYNC_MAX_BAND_ACCEL, k.REVERSAL: self.reversal_periods,
         }  # fmt: skip
         compiled = k.CompiledIsmo(self.model, self.friction, scalars, gap_band)
         row = compiled.row
         self.x1_hat, self.sigma, self.s = row(k.X1), row(k.SIGMA), row(k.S)
         self.d_hat, self.d_fast, self.d_out = row(k.D_HAT), row(k.D_FAST), row(k.D_OUT)
-        self.step_width, self.d_slope = row(k.WIDTH), row(k.SLOPE)
+        self.step_width, self.d_slope, self.step_hold = row(k.WIDTH), row(k.SLOPE), row(k.HOLD)
         self.dq_hat = self._x2 = compiled.dq_hat
         self.tau_ext_hat = compiled.tau_ext_hat
         self._q_prev = compiled.q_prev
@@ -359,6 +355,7 @@ class IntegralSlidingModeObserver:
         self.d_hat = [0.0] * n
         self.d_fast = [0.0] * n
         self.step_width = [self.step_band] * n
+        self.step_hold = [0.0] * n
         self.d_out = [0.0] * n
         self.d_slope = [0.0] * n
         self._x2 = [0.0] * n
@@ -451,18 +448,25 @@ class IntegralSlidingModeObserver:
         a_f, a_s, band = self.filter_gain, self.step_gain, self.step_band
         capture_band, a_c, width = self.capture_band, self.capture_gain, self.step_width
         a_o, band_o, a_b = self.smooth_gain, self.smooth_band, self.trend_gain
+        reversal, hold = self.reversal_periods, self.step_hold
         d_hat, d_fast, d_out, slope = self.d_hat, self.d_fast, self.d_out, self.d_slope
         out = [0.0] * self.dof
         for i in rng:
             sigma[i] += T * (pe[i] + g.gamma1 * e1[i])  # (3.8)
             x1[i] += T * (x2[i] - g.gamma1 * e1[i] + v1[i])  # (3.6)
+            forward = x2[i] > 0.0
             x2[i] += T * (acc[i] + ci * v1[i] + fb * d_hat[i])  # (3.6) + d̂
+            if reversal != 0.0 and (x2[i] > 0.0) != forward:
+                hold[i] = reversal
             d_prev = fb * d_hat[i]
             veq = cv * v1[i] + d_prev
             d_hat[i] += a_f * (veq - d_hat[i])  # (3.15)
             o = d_hat[i]
             if band > 0.0:
                 d_fast[i] += a_s * (d_prev + self._c_fast * cv * v1[i] - d_fast[i])
+                if hold[i] > 0.0:  # restart after a velocity reversal
+                    hold[i] -= 1.0
+                    d_fast[i] = o
                 dev = d_fast[i] - o
                 w = band
                 if capture_band:  # beyond the capture band it is a step: close on it

@@ -47,12 +47,12 @@ from safehrc.models.planar3_jit import mass_matrix as planar3_mass_matrix
 
 # rows of the state matrix
 X1, SIGMA, S, D_HAT, D_FAST, WIDTH, D_OUT, SLOPE, X2, Q_PREV, TAU_EXT = range(11)
-STALE, REJOIN, GAP, E1, PE, V1, Z, OUT, TAU, FRIC, ACC = range(11, 22)
-ROWS = 22
+STALE, REJOIN, GAP, E1, PE, V1, Z, OUT, TAU, FRIC, ACC, HOLD = range(11, 23)
+ROWS = 23
 # slots of the scalar vector: gains and derived constants, flags (0/1), the step's scalars
 T, ALPHA, DELTA_E, RHO_S, DELTA_S, EPSILON, DELTA_U, GAMMA1, GAMMA2 = range(9)
 IMPLICIT, WHOLE, FB, A_F, A_S, BAND, C_FAST, CAPTURE, A_C, A_O, BAND_O, A_B = range(9, 21)
-RESYNC_MAX, FRICTION, CLOSED, CI, CV, COEF = range(21, 27)
+RESYNC_MAX, FRICTION, CLOSED, CI, CV, REVERSAL, COEF = range(21, 28)
 SCALARS = COEF + 6  # the closed form's (a1, a2, a3, b1, b2, b3) last
 
 
@@ -246,7 +246,8 @@ def finish(
     q: np.ndarray, tau_applied: np.ndarray, st: np.ndarray, sc: np.ndarray, m: np.ndarray
 ) -> None:  # pragma: no cover - compiled
     """``update`` from the model on: the closed form's acceleration (else ACC holds the
-    model's), σ (3.8), x̂ (3.6) + d̂, d̂ (3.15), the step stage, the output smoother; with the
+    model's), σ (3.8), x̂ (3.6) + d̂, d̂ (3.15), the step stage (restarted after a reversal
+    of x̂2), the output smoother; with the
     closed form τ̂_d = M̂(q) d̂_out, and x̂1 of the period's start := q."""
     closed = sc[CLOSED] != 0.0
     if closed:
@@ -254,19 +255,26 @@ def finish(
     t, g1, ci, cv, fb = sc[T], sc[GAMMA1], sc[CI], sc[CV], sc[FB]
     a_f, a_s, band, c_fast = sc[A_F], sc[A_S], sc[BAND], sc[C_FAST]
     capture_band, a_c, a_o, band_o, a_b = sc[CAPTURE], sc[A_C], sc[A_O], sc[BAND_O], sc[A_B]
+    reversal, hold = sc[REVERSAL], st[HOLD]
     x1, x2, sigma, acc = st[X1], st[X2], st[SIGMA], st[ACC]
     e1, pe, v1, out = st[E1], st[PE], st[V1], st[OUT]
     d_hat, d_fast, d_out, slope, width = st[D_HAT], st[D_FAST], st[D_OUT], st[SLOPE], st[WIDTH]
     for i in range(q.shape[0]):
         sigma[i] += t * (pe[i] + g1 * e1[i])  # (3.8)
         x1[i] += t * (x2[i] - g1 * e1[i] + v1[i])  # (3.6)
+        forward = x2[i] > 0.0
         x2[i] += t * (acc[i] + ci * v1[i] + fb * d_hat[i])  # (3.6) + d̂
+        if reversal != 0.0 and (x2[i] > 0.0) != forward:
+            hold[i] = reversal
         d_prev = fb * d_hat[i]
         veq = cv * v1[i] + d_prev
         d_hat[i] += a_f * (veq - d_hat[i])  # (3.15)
         o = d_hat[i]
         if band > 0.0:
             d_fast[i] += a_s * (d_prev + c_fast * cv * v1[i] - d_fast[i])
+            if hold[i] > 0.0:  # restart after a velocity reversal
+                hold[i] -= 1.0
+                d_fast[i] = o
             dev = d_fast[i] - o
             w = band
             if capture_band != 0.0:

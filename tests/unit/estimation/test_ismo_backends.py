@@ -168,7 +168,7 @@ def _schedule(q: np.ndarray, tau: np.ndarray, seed: int) -> list[Call]:
 
 
 STATE = ("dq_hat", "tau_ext_hat", "x1_hat", "sigma", "s", "d_hat", "d_fast", "step_width",
-         "d_out", "d_slope", "_q_prev")  # fmt: skip
+         "step_hold", "d_out", "d_slope", "_q_prev")  # fmt: skip
 
 
 def _state(obs: Any) -> list[bytes]:
@@ -223,6 +223,9 @@ VARIANTS: dict[str, Callable[[str], Any]] = {
     ),
     "closed-form-friction": lambda b: IntegralSlidingModeObserver(
         Planar3Model().scaled(1.1), T, _gains(), FRICTION, _gap_band(CONFIG), backend=b
+    ),
+    "reversal-restart": lambda b: IntegralSlidingModeObserver(
+        Planar3Model(), T, _gains(step_reversal_s=0.015), FRICTION, _gap_band(CONFIG), backend=b
     ),
     "general-model-friction": lambda b: IntegralSlidingModeObserver(
         GeneralPlanar3(), T, _gains(), FRICTION, _gap_band(CONFIG), backend=b
