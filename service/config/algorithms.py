@@ -62,8 +62,8 @@ class IsmoConfig:
         ge=0,
         le=0.1,
         doc="after a joint's x̂2 changes sign, its step filter restarts from d̂ every period for "
-        "this long (the output is d̂): the plant's Coulomb friction flips there, at the "
-        "motion's peak acceleration; 0 = off",
+        "this long (the output is d̂) unless it leads d̂ by more than the capture band (a step): "
+        "the plant's Coulomb friction flips there, at the motion's peak acceleration; 0 = off",
     )
     smooth_band_rad_s2: float = param(
         0.2, units="rad/s²", ge=0, doc="leash of the output smoother around d̂; 0 = off"

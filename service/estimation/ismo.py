@@ -70,7 +70,8 @@ to the CDI's detection gate.
 **Reversal restart** (``step_reversal_s`` > 0): for that long after a joint's x̂2 changes sign,
 its fast filter restarts from d̂ every period (the output is d̂): the plant's Coulomb friction,
 absent from F̂, flips there at the motion's peak acceleration, a step the step stage would
-pass with its overshoot. Off, nothing changes, bit for bit.
+pass with its overshoot. A lead beyond the capture band is a step (an impact that reverses
+the joint): the restart ends. Off, nothing changes, bit for bit.
 
 **Output smoothing** (``smooth_band_rad_s2`` > 0; on by default, with the trend): the output
 then passes a slow filter (``smooth_tau_s``) held on a leash of ±band around it per joint:
@@ -464,9 +465,12 @@ class IntegralSlidingModeObserver:
             o = d_hat[i]
             if band > 0.0:
                 d_fast[i] += a_s * (d_prev + self._c_fast * cv * v1[i] - d_fast[i])
-                if hold[i] > 0.0:  # restart after a velocity reversal
-                    hold[i] -= 1.0
-                    d_fast[i] = o
+                if hold[i] > 0.0:  # restart after a velocity reversal, unless a step is on
+                    if abs(d_fast[i] - o) > capture_band:
+                        hold[i] = 0.0
+                    else:
+                        hold[i] -= 1.0
+                        d_fast[i] = o
                 dev = d_fast[i] - o
                 w = band
                 if capture_band:  # beyond the capture band it is a step: close on it

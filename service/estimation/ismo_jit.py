@@ -272,9 +272,12 @@ def finish(
         o = d_hat[i]
         if band > 0.0:
             d_fast[i] += a_s * (d_prev + c_fast * cv * v1[i] - d_fast[i])
-            if hold[i] > 0.0:  # restart after a velocity reversal
-                hold[i] -= 1.0
-                d_fast[i] = o
+            if hold[i] > 0.0:  # restart after a velocity reversal, unless a step is on
+                if abs(d_fast[i] - o) > capture_band:
+                    hold[i] = 0.0
+                else:
+                    hold[i] -= 1.0
+                    d_fast[i] = o
             dev = d_fast[i] - o
             w = band
             if capture_band != 0.0:

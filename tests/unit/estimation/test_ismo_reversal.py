@@ -1,7 +1,8 @@
 """The ISMO's reversal restart (``step_reversal_s``): for that long after a joint's x̂2 changes
 sign its step filter equals d̂ (the step stage passes nothing). In fast free motion against
-friction and an inertia error the observer's model lacks, that lowers τ̂_d's peaks — free
-motion's level, where the CDI's detection gate sits."""
+friction and an inertia error the observer's model lacks (the fast filter's lead stays inside
+the capture band, so no restart ends early), that lowers τ̂_d's peaks — free motion's level,
+where the CDI's detection gate sits; a step that reverses the joints still leaves at once."""
 
 from __future__ import annotations
 
@@ -65,3 +66,28 @@ def test_the_restart_lowers_fast_free_motions_peaks_on_every_joint(fast_free) ->
     peak_plain = np.abs(plain[settled]).max(axis=0)
     peak_held = np.abs(held[settled]).max(axis=0)
     assert np.all(peak_held < 0.9 * peak_plain), (peak_held, peak_plain)
+
+
+def test_a_step_that_reverses_the_joints_is_not_held_back() -> None:
+    """The Sec. 3.5 square (steps of 15 / 18 / 12 N·m that reverse the joints' motion): with
+    the restart the step still reaches 50 % within 6 ms — a lead beyond the capture band ends
+    the restart — where a restart that ignored it took 11 ms with inertia error."""
+    from safehrc.bench.observer import replay, score
+    from safehrc.estimation import make_observer
+    from safehrc.models.loader import robot_model
+
+    config = dataclasses.replace(CONFIG, cdi=dataclasses.replace(CONFIG.cdi, enabled=False))
+    scenario = load_scenario(
+        PROJECT_ROOT / "config/scenarios/observer-sec35-square-inertia.yaml", 3, [1, 2, 3]
+    )
+    scenario = dataclasses.replace(scenario, duration_s=15.0)  # the square at 12.5–14.5 s
+    run = run_simulation(config, scenario, None, plots=False)
+    gains = dataclasses.replace(CONFIG.observer.ismo, step_reversal_s=HOLD * T)
+    observer = make_observer(
+        dataclasses.replace(CONFIG.observer, ismo=gains), robot_model(CONFIG), T
+    )
+    est = replay(observer, run.telemetry)
+    delays = score("ismo", run.telemetry, run.truth, T, est.tau_ext_hat, est.dq_hat)[
+        "step_delay_ms"
+    ]
+    assert delays and max(delays) <= 6.0, delays
