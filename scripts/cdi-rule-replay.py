@@ -7,7 +7,9 @@ every cycle, the recorded decisions, and the events with their true external tor
 ``replay`` feeds the recorded predictions to ``diagnoser.OnlineDiagnoser`` with each setting
 and prints bench cdi's figures for it. In report mode decisions never act on a run, so a
 replay gives the figures a run with that setting would (with the config's own setting it
-reproduces the recorded decisions, which the script checks).
+reproduces the recorded decisions, which the script checks). ``--config`` (both commands, the
+same file): another daemon config, e.g. another observer setting, recorded and replayed with
+the config's model.
 
     scripts/cdi-rule-replay.py record --out runs/rule tuning held_out second
     scripts/cdi-rule-replay.py replay --out runs/rule --sets tuning,second,held_out \
@@ -35,12 +37,12 @@ CONFIG = ROOT / "config/planar3.yaml"
 MINUTES = 24.0
 
 
-def scenarios(name: str) -> list[Any]:
+def scenarios(name: str, config: Path) -> list[Any]:
     from safehrc.bench.cdi import free_motion_scenarios, report_only
     from safehrc.config import load_config
     from safehrc.evaluation.cdi_streams import eval_scenarios
 
-    cfg = report_only(load_config(CONFIG))
+    cfg = report_only(load_config(config))
     quarter, third = max(2.0, MINUTES / 4), max(2.0, MINUTES / 3)
     streams = {
         "tuning": lambda: eval_scenarios(cfg, seed=10_000, minutes=quarter),
@@ -52,14 +54,14 @@ def scenarios(name: str) -> list[Any]:
     return streams[name]()
 
 
-def record_run(job: tuple[Any, Path]) -> str:
+def record_run(job: tuple[Any, Path, Path]) -> str:
     from safehrc.bench.cdi import report_only
     from safehrc.config import load_config
     from safehrc.evaluation.signals import align
     from safehrc.evaluation.simulate import run_simulation
 
-    scenario, path = job
-    cfg = report_only(load_config(CONFIG))
+    scenario, path, config = job
+    cfg = report_only(load_config(config))
     result = run_simulation(cfg, scenario, None, plots=False)
     tel, truth = result.telemetry, result.truth
     i_d, i_t = align(tel, truth, cfg.period_s)
@@ -75,12 +77,12 @@ def record_run(job: tuple[Any, Path]) -> str:
     return path.name
 
 
-def record(out: Path, names: list[str], jobs: int) -> None:
+def record(out: Path, names: list[str], jobs: int, config: Path) -> None:
     out.mkdir(parents=True, exist_ok=True)
     work = [
-        (s, out / f"{name}-{i:02d}.npz")
+        (s, out / f"{name}-{i:02d}.npz", config)
         for name in names
-        for i, s in enumerate(scenarios(name))
+        for i, s in enumerate(scenarios(name, config))
         if not (out / f"{name}-{i:02d}.npz").exists()
     ]
     with ProcessPoolExecutor(max_workers=jobs) as pool:
@@ -111,14 +113,14 @@ def load_runs(out: Path, name: str, level: list[float]) -> list[dict[str, Any]]:
     return runs
 
 
-def replay(out: Path, names: list[str], holds: list[float]) -> None:
+def replay(out: Path, names: list[str], holds: list[float], config_path: Path) -> None:
     from safehrc.bench.cdi import aggregate
     from safehrc.config import load_config
     from safehrc.diagnosis.online import OnlineCdi
     from safehrc.evaluation.cdi_delays import crossing_delays, reaction_stops, strong_collisions
     from safehrc.evaluation.cdi_metrics import cdi_metrics
 
-    config = load_config(CONFIG)
+    config = load_config(config_path)
     period = config.period_s
     print(
         "stream | hold ms | events identified | collisions ok / as contact / missed | "
@@ -171,18 +173,20 @@ def main() -> None:
     sub = parser.add_subparsers(dest="command", required=True)
     rec = sub.add_parser("record", help="run the streams once, keep the predictions")
     rec.add_argument("--out", type=Path, required=True)
+    rec.add_argument("--config", type=Path, default=CONFIG)
     rec.add_argument("--jobs", type=int, default=2)
     rec.add_argument("streams", nargs="+")
     rep = sub.add_parser("replay", help="the diagnoser's settings on the recorded predictions")
     rep.add_argument("--out", type=Path, required=True)
+    rep.add_argument("--config", type=Path, default=CONFIG, help="the config recorded with")
     rep.add_argument("--sets", default="tuning,second,held_out")
     rep.add_argument("--hold-ms", default="0", help="cdi.contact_hold_ms values, comma-separated")
     args = parser.parse_args()
     if args.command == "record":
-        record(args.out, args.streams, args.jobs)
+        record(args.out, args.streams, args.jobs, args.config)
     else:
         holds = [float(v) for v in args.hold_ms.split(",")]
-        replay(args.out, args.sets.split(","), holds)
+        replay(args.out, args.sets.split(","), holds, args.config)
 
 
 if __name__ == "__main__":
