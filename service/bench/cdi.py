@@ -17,6 +17,12 @@ run holds many events. Figures (SPEC §3 and the CDI's goals):
   diagnoser add), ``delay_split``; and what an ideal sensor would allow: the time until an
   event's *true* external torque first reaches a threshold (``IDEAL_LEVELS_NM``, no noise, no
   observer), ``ideal_delays``;
+* the contacts' (and collisions') delay from the moment their true external torque crosses the
+  gate's level, beside the delay from onset (``crossing_delays``: the part the product
+  controls), and the collisions whose true peak reaches 4 N·m on some joint: the share decided
+  collision and their delay (``strong_collisions``); and the events the reactions would stop
+  the arm for: a first collision decision, or one within ``reaction.collision_upgrade_s`` of a
+  first contact decision (``reaction_stops``);
 * CDI compute per cycle [µs] (features + forward pass + diagnoser; the daemon's ``diagnose``
   stage and a replay of the step alone);
 * the **baseline**: thresholds on the momentum-observer residual r (K_O = 100 s⁻¹, the way
@@ -33,7 +39,6 @@ run holds many events. Figures (SPEC §3 and the CDI's goals):
 from __future__ import annotations
 
 import dataclasses
-import itertools
 import os
 import time
 from collections.abc import Callable, Sequence
@@ -42,117 +47,24 @@ from typing import Any, Literal
 
 import numpy as np
 
+from safehrc.bench.cdi_baseline import tune_baseline
 from safehrc.bench.common import machine_info
-from safehrc.codes import COLLISION, CONTACT, FREE
 from safehrc.config import DaemonConfig, MomentumConfig, ReactionConfig
-from safehrc.diagnosis import gate_rows
-from safehrc.evaluation.cdi_metrics import CDI_AFTER_S, cdi_metrics
+from safehrc.evaluation.cdi_delays import (
+    IDEAL_LEVELS_NM,
+    crossing_delays,
+    delay_split,
+    gate_openings,
+    ideal_delays,
+    reaction_stops,
+    strong_collisions,
+    threshold_gate,
+)
+from safehrc.evaluation.cdi_metrics import cdi_metrics
 from safehrc.evaluation.signals import align
 from safehrc.runtime.flight_recorder import CDI_INPUTS
 
 BASELINE_K_O = 100.0
-IDEAL_LEVELS_NM = (0.25, 0.5, 1.0, 2.0)
-"""Thresholds [N·m] of the ideal-sensor bound (``ideal_delays``): from far below the shipped
-model's detection gate up to its level."""
-CONTACT_FACTORS = (1.0, 1.25, 1.5, 2.0, 3.0)
-COLLISION_FACTORS = (2.0, 3.0, 4.0, 6.0, 8.0, 12.0)
-DWELL_MS = (0, 10, 20, 40, 80)
-GOALS = {
-    "event_accuracy": 0.996,
-    "delay_ms_median": 20.0,
-    "delay_ms_p95": 40.0,
-    "false_alarms_per_10min": 1.0,
-    "compute_us_p99": 60.0,
-}
-
-
-# ----------------------------------------------------------------------------- baseline
-def threshold_decisions(
-    r: np.ndarray, contact_nm: np.ndarray, collision_nm: np.ndarray, dwell_cycles: int
-) -> np.ndarray:
-    """Causal per-cycle decisions (rows,) of the threshold baseline on residuals r (rows, n)."""
-    above = np.abs(r)
-    collision = (above > collision_nm).any(axis=1)
-    contact_raw = (above > contact_nm).any(axis=1)
-    if dwell_cycles > 0:
-        # run length of consecutive contact-level cycles, vectorised: index − last reset index
-        idx = np.arange(len(contact_raw))
-        resets = np.where(contact_raw, -1, idx)
-        last_reset = np.maximum.accumulate(np.where(resets >= 0, resets, -1))
-        run = idx - last_reset
-        contact = contact_raw & (run >= dwell_cycles)
-    else:
-        contact = contact_raw
-    out = np.full(len(r), FREE, dtype=np.int8)
-    out[contact] = CONTACT
-    out[collision] = COLLISION
-    return out
-
-
-FREE_LEVEL_QUANTILE = 0.999
-SETTLED_S = 1.0
-"""Rows before this are the observers' start-up (no event is drawn before 1.5 s)."""
-
-
-def free_level(r: np.ndarray, t: np.ndarray, events: Sequence[dict[str, Any]]) -> np.ndarray:
-    """The ``FREE_LEVEL_QUANTILE`` quantile of |r_j| over the free rows after start-up
-    (outside every [onset, end + CDI_AFTER_S]), per joint — what free motion reaches."""
-    free = t >= SETTLED_S
-    for e in events:
-        free &= ~((t >= e["onset_s"]) & (t <= e["end_s"] + CDI_AFTER_S))
-    if not free.any():
-        return np.zeros(r.shape[1])
-    return np.quantile(np.abs(r[free]), FREE_LEVEL_QUANTILE, axis=0)
-
-
-@dataclasses.dataclass(frozen=True)
-class Baseline:
-    contact_nm: tuple[float, ...]
-    collision_nm: tuple[float, ...]
-    dwell_ms: int
-    contact_factor: float
-    collision_factor: float
-
-    def decide(self, r: np.ndarray, period_s: float) -> np.ndarray:
-        return threshold_decisions(
-            r,
-            np.asarray(self.contact_nm),
-            np.asarray(self.collision_nm),
-            round(self.dwell_ms * 1e-3 / period_s),
-        )
-
-
-def tune_baseline(
-    runs: Sequence[dict[str, Any]], period_s: float, alarm_budget: float | None = None
-) -> tuple[Baseline, float]:
-    """The grid's best factors and dwell for event accuracy on ``runs`` (ties: fewer alarms).
-
-    ``alarm_budget`` [false alarms per 10 min of free motion]: only settings within it compete
-    (a comparison at equal false alarms); when none is, the one with the fewest alarms."""
-    peak = np.max([free_level(r["residual"], r["t"], r["events"]) for r in runs], axis=0)
-    best: tuple[tuple[bool, float, int], float, Baseline] | None = None
-    for fc, fk, dwell in itertools.product(CONTACT_FACTORS, COLLISION_FACTORS, DWELL_MS):
-        if fk <= fc:
-            continue
-        base = Baseline(tuple(peak * fc), tuple(peak * fk), dwell, fc, fk)
-        correct = total = alarms = 0
-        free_minutes = 0.0
-        for run in runs:
-            m = cdi_metrics(
-                run["t"], base.decide(run["residual"], period_s), run["events"], period_s
-            )
-            correct += sum(e["decision"] == e["truth"] for e in m["events"])
-            total += len(m["events"])
-            alarms += m["false_alarms"]
-            free_minutes += m["free_minutes"]
-        score = correct / max(1, total)
-        rate = 10.0 * alarms / free_minutes if free_minutes else 0.0
-        within = alarm_budget is None or rate <= alarm_budget
-        key = (within, score if within else -rate, -alarms)
-        if best is None or key > best[0]:
-            best = (key, score, base)
-    assert best is not None
-    return best[2], best[1]
 
 
 # ------------------------------------------------------------------------------- runs
@@ -201,17 +113,19 @@ def run_record(config: DaemonConfig, scenario: Any) -> dict[str, Any]:
     )
     residual = replay(make_observer(momentum, model, config.period_s), tel).tau_ext_hat
     events = list(truth.get("events", []))
+    gate = _gate(config)
     return {
         "name": scenario.name,
         "t": tel["t"],
         "decision": tel["cdi_decision"],
         "residual": residual,
         "events": events,
-        "gate_open_s": gate_openings(
-            tel["t"], tel[CDI_INPUTS[config.cdi.signal]], events, _gate(config)
+        "gate_open_s": gate_openings(tel["t"], tel[CDI_INPUTS[config.cdi.signal]], events, gate),
+        "true_cross_s": gate_openings(
+            t_true, tau_true, events, threshold_gate(gate["level_nm"]) if gate else None
         ),
         "ideal_reach_s": {
-            level: gate_openings(t_true, tau_true, events, _threshold(level, tau_true.shape[1]))
+            level: gate_openings(t_true, tau_true, events, threshold_gate([level] * config.dof))
             for level in IDEAL_LEVELS_NM
         },
         "metrics": result.metrics,
@@ -227,100 +141,6 @@ def _gate(config: DaemonConfig) -> dict[str, Any] | None:
     _, meta = read_npz(config.resolve(config.cdi.model))
     gate: dict[str, Any] | None = meta.get("gate")
     return gate
-
-
-def _threshold(level_nm: float, n_joints: int) -> dict[str, Any]:
-    """A one-cycle "gate" at ``level_nm`` on every joint: ``gate_openings`` then gives the first
-    row at which some joint's signal reaches the level."""
-    return {"window_ms": 1e-9, "level_nm": [level_nm] * n_joints}
-
-
-def gate_openings(
-    t: np.ndarray,
-    tau_ext_hat: np.ndarray,
-    events: Sequence[dict[str, Any]],
-    gate: dict[str, Any] | None,
-) -> list[float | None]:
-    """Per event, the first time in [onset, end] at which the runtime's detection gate is open
-    (some joint's |τ̂_d| peak over the last ``gate["window_ms"]`` above its level, NaN counting
-    as open; the cycle's own sample included, as ``OnlineCdi.update``) — None if it never
-    opens, or without a gate. Rows are consecutive cycles of period t[1] − t[0]. The runtime
-    also waits for a full feature window (after its start and after an operator reset); the
-    bench's runs have neither near an event (events from 1.5 s on, reactions report)."""
-    if gate is None or len(t) < 2:
-        return [None] * len(events)
-    width = gate_rows(gate["window_ms"], float(t[1] - t[0]))
-    level = np.asarray(gate["level_nm"], dtype=np.float64)
-    above = (~(np.abs(tau_ext_hat) <= level)).any(axis=1)  # the runtime's "not quiet"
-    # open at row k when some row in (k − width, k] is above: a running count over the window
-    count = np.convolve(above.astype(np.int64), np.ones(width, dtype=np.int64))[: len(t)]
-    is_open = count > 0
-    out: list[float | None] = []
-    for event in events:
-        during = np.flatnonzero((t >= float(event["onset_s"])) & (t <= float(event["end_s"])))
-        hits = during[is_open[during]]
-        out.append(float(t[hits[0]]) if hits.size else None)
-    return out
-
-
-def delay_split(
-    records: Sequence[dict[str, Any]], per_run: Sequence[dict[str, Any]]
-) -> dict[str, Any]:
-    """Per class, over the correctly identified events: onset → gate opening and opening →
-    decision [ms] (median / p95), from ``run_record``'s ``gate_open_s`` and ``cdi_metrics``."""
-    split: dict[str, dict[str, list[float]]] = {
-        k: {"to_gate": [], "gate_to_decision": []} for k in ("collision", "contact")
-    }
-    for record, metrics in zip(records, per_run, strict=True):
-        for opened, e in zip(record["gate_open_s"], metrics["events"], strict=True):
-            if opened is None or e["decision"] != e["truth"] or e["delay_ms"] is None:
-                continue
-            to_gate = (opened - e["t_s"]) * 1e3
-            split[e["truth"]]["to_gate"].append(to_gate)
-            split[e["truth"]]["gate_to_decision"].append(e["delay_ms"] - to_gate)
-
-    def stats(v: list[float]) -> dict[str, float | None]:
-        if not v:
-            return {"median": None, "p95": None}
-        median, p95 = float(np.median(v)), float(np.percentile(v, 95))
-        return {"median": round(median, 3), "p95": round(p95, 3)}
-
-    return {
-        kind: {"events": len(parts["to_gate"]), **{k: stats(v) for k, v in parts.items()}}
-        for kind, parts in split.items()
-    }
-
-
-def ideal_delays(records: Sequence[dict[str, Any]]) -> dict[str, Any]:
-    """Per threshold and class, over all events: onset → the true external torque first reaching
-    the threshold on some joint [ms] (median / p95, the share of the events within 20 and 40 ms,
-    how many never reach it), from ``run_record``'s ``ideal_reach_s`` — a bound no sensor with
-    that threshold beats (a smooth contact needs this long to rise)."""
-
-    def summary(delays: list[float], never: int) -> dict[str, Any]:
-        n = len(delays) + never
-        return {
-            "events": n,
-            "never": never,
-            "median_ms": round(float(np.median(delays)), 3) if delays else None,
-            "p95_ms": round(float(np.percentile(delays, 95)), 3) if delays else None,
-            "within_20ms": round(sum(d <= 20.0 for d in delays) / n, 4) if n else None,
-            "within_40ms": round(sum(d <= 40.0 for d in delays) / n, 4) if n else None,
-        }
-
-    out: dict[str, Any] = {}
-    for level in IDEAL_LEVELS_NM:
-        delays: dict[str, list[float]] = {"collision": [], "contact": []}
-        never = {"collision": 0, "contact": 0}
-        for record in records:
-            reached_at = record["ideal_reach_s"][level]
-            for reached, event in zip(reached_at, record["events"], strict=True):
-                if reached is None:
-                    never[event["kind"]] += 1
-                else:
-                    delays[event["kind"]].append((reached - float(event["onset_s"])) * 1e3)
-        out[f"{level:g}"] = {kind: summary(v, never[kind]) for kind, v in delays.items()}
-    return out
 
 
 def aggregate(per_run: Sequence[dict[str, Any]], period_s: float) -> dict[str, Any]:
@@ -455,6 +275,9 @@ def bench_cdi(
             "held_out": aggregate(held_metrics, period),
             "free_motion": pooled(cdi_decide, free),
             "delay_split": delay_split(held_out, held_metrics),
+            "crossing_delays": crossing_delays(held_out, held_metrics),
+            "strong_collisions": strong_collisions(held_out, held_metrics),
+            "reaction_stops": reaction_stops(held_out, config.reaction.collision_upgrade_s),
             "ideal_delays": ideal_delays(held_out),
         },
         "baseline": {
@@ -568,6 +391,7 @@ def evaluate_goals(figures: dict[str, Any]) -> list[dict[str, Any]]:
             {"cdi": held["event_accuracy"], "baseline": base["event_accuracy"]},
         ),
     ]
+    goals.extend(encoder_goals(figures))
     if "baseline_equal_alarms" in figures:
         block = figures["baseline_equal_alarms"]
         eq = block["held_out"]
@@ -585,6 +409,49 @@ def evaluate_goals(figures: dict[str, Any]) -> list[dict[str, Any]]:
             )
         )
     return [{"goal": g, "met": bool(m), "value": v} for g, m, v in goals]
+
+
+def encoder_goals(figures: dict[str, Any]) -> list[tuple[str, bool, Any]]:
+    """The encoder-only CDI's goals where the figures hold them: identification, the strong
+    collisions (``strong_collisions``), the collisions' delay, the contacts' delay from their
+    true torque's gate crossing (``crossing_delays``), false alarms apart by kind of run."""
+    cdi = figures["cdi"]
+    strong, crossing = cdi.get("strong_collisions"), cdi.get("crossing_delays")
+    stops = cdi.get("reaction_stops")
+    if strong is None or crossing is None or stops is None:
+        return []
+    held, free = cdi["held_out"], cdi["free_motion"]
+    p95 = held["by_class"]["collision"]["delay_ms_p95"]
+    contact = crossing["contact"]["from_crossing_ms"]
+    return [
+        (
+            "encoder-only: ≥ 97 % identified",
+            (held["event_accuracy"] or 0) >= 0.97,
+            held["event_accuracy"],
+        ),
+        (
+            f"collisions ≥ {strong['peak_nm']:g} N·m: ≥ 99 % decided collision",
+            (strong["collision_share"] or 0) >= 0.99,
+            strong["collision_share"],
+        ),
+        ("collision delay p95 ≤ 15 ms", p95 is not None and p95 <= 15.0, p95),
+        (
+            f"collisions ≥ {strong['peak_nm']:g} N·m: ≥ 99 % stopped by the reactions",
+            (stops["strong_collision"]["share"] or 0) >= 0.99,
+            stops["strong_collision"]["share"],
+        ),
+        (
+            "contacts from the true torque's gate crossing: median ≤ 20 ms, p95 ≤ 50 ms",
+            (contact["median"] or 1e9) <= 20.0 and (contact["p95"] or 1e9) <= 50.0,
+            contact,
+        ),
+        ("no false alarm in free motion", free["false_alarms"] == 0, free["false_alarms"]),
+        (
+            "≤ 0.5 false alarms / 10 min in the interaction runs' free stretches",
+            (held["false_alarms_per_10min"] or 0) <= 0.5,
+            held["false_alarms_per_10min"],
+        ),
+    ]
 
 
 def print_table(figures: dict[str, Any], log: Callable[[str], None]) -> None:
@@ -617,6 +484,32 @@ def print_table(figures: dict[str, Any], log: Callable[[str], None]) -> None:
             f"CDI {kind}s ({per['events']} correct): onset → gate open median {_fmt(a['median'])}"
             f" / p95 {_fmt(a['p95'])} ms, gate open → decision median {_fmt(b['median'])}"
             f" / p95 {_fmt(b['p95'])} ms"
+        )
+    for kind, per in figures["cdi"].get("crossing_delays", {}).items():
+        a, b = per["from_crossing_ms"], per["from_onset_ms"]
+        log(
+            f"CDI {kind}s ({per['events']} correct, {per['never']} below the gate level): "
+            f"true torque's gate crossing → decision median {_fmt(a['median'])} / p95 "
+            f"{_fmt(a['p95'])} ms; onset → decision median {_fmt(b['median'])} / p95 "
+            f"{_fmt(b['p95'])} ms"
+        )
+    strong = figures["cdi"].get("strong_collisions")
+    if strong:
+        log(
+            f"CDI collisions ≥ {strong['peak_nm']:g} N·m ({strong['events']}): "
+            f"{100 * (strong['collision_share'] or 0):.1f} % decided collision (as contact "
+            f"{strong['as_contact']}, missed {strong['missed']}); delay median "
+            f"{_fmt(strong['delay_ms_median'])} / p95 {_fmt(strong['delay_ms_p95'])} ms"
+        )
+    stops = figures["cdi"].get("reaction_stops")
+    if stops:
+        c, s, k = stops["collision"], stops["strong_collision"], stops["contact"]
+        log(
+            f"CDI as the reactions act (a collision decision within {stops['upgrade_s']:g} s of "
+            f"a contact one stops the arm): collisions stopped {c['stopped']}/{c['events']}, "
+            f"≥ {stops['peak_nm']:g} N·m {s['stopped']}/{s['events']} (delay median "
+            f"{_fmt(s['delay_ms_median'])} / p95 {_fmt(s['delay_ms_p95'])} ms); contacts "
+            f"stopped {k['stopped']}/{k['events']}"
         )
     for level, per in figures["cdi"].get("ideal_delays", {}).items():
         k = per["contact"]
