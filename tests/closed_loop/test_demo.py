@@ -1,7 +1,7 @@
 """The demo's runs (``make demo``) do what their scenarios promise: the contact turns the arm
 compliant and it returns to the task, the collision stops and holds it until the operator's
 authenticated reset, and the run ends without a fault — for the 3-DoF showcase and the 7-DoF
-showcase beside its table plane."""
+showcase beside its table plane, on either CDI signal."""
 
 from __future__ import annotations
 
@@ -12,7 +12,11 @@ from safehrc.config import PROJECT_ROOT, load_config
 from safehrc.evaluation.simulate import run_simulation
 from safehrc.sim_plant.scenario import load_scenario
 
-DEMOS = [("planar3", "showcase"), ("lwr4plus", "showcase-lwr4plus")]
+DEMOS = [
+    ("planar3", "showcase"),
+    ("lwr4plus", "showcase-lwr4plus"),
+    ("lwr4plus-jts", "showcase-lwr4plus"),  # the same arm, the CDI on its torque sensors
+]
 
 
 @pytest.mark.parametrize(("config_name", "scenario_name"), DEMOS)
