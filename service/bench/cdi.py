@@ -180,6 +180,19 @@ FREE_FAST_MINUTES = 10.0
 """Simulated minutes of fast free motion near the torque limits in each free-motion set."""
 
 
+def alarms_by_run(
+    runs: Sequence[dict[str, Any]], metrics: Sequence[dict[str, Any]]
+) -> list[dict[str, Any]]:
+    """The runs with false alarms: name, index in their set, alarms, free minutes — where the
+    pooled rate comes from."""
+    return [
+        {"run": r["name"], "index": i, "false_alarms": m["false_alarms"],
+         "free_minutes": m["free_minutes"]}
+        for i, (r, m) in enumerate(zip(runs, metrics, strict=True))
+        if m["false_alarms"]
+    ]  # fmt: skip
+
+
 def free_motion_scenarios(config: DaemonConfig, seed: int, minutes: float) -> list[Any]:
     """Held-out free motion: the evaluation stream's trajectories without interactions, and
     ``FREE_FAST_MINUTES`` of fast motion near the torque limits — the planar arm's
@@ -279,6 +292,12 @@ def bench_cdi(
             "strong_collisions": strong_collisions(held_out, held_metrics),
             "reaction_stops": reaction_stops(held_out, config.reaction.collision_upgrade_s),
             "ideal_delays": ideal_delays(held_out),
+            "alarms_by_run": {
+                "held_out": alarms_by_run(held_out, held_metrics),
+                "free_motion": alarms_by_run(
+                    free, [cdi_metrics(r["t"], r["decision"], r["events"], period) for r in free]
+                ),
+            },
         },
         "baseline": {
             "levels": dataclasses.asdict(baseline),
