@@ -279,6 +279,20 @@ def draw_trajectory(
                 np.max(_peak_ratio(model, offset, amplitude, omega, phase, torque_limit_nm))
             )
             omega = min(MAX_OMEGA_RAD_S, omega * math.sqrt(goal / max(peak, 1e-9)))
+    return _segment(family, offset, amplitude, omega, phase, goal, model, torque_limit_nm)
+
+
+def _segment(
+    family: str,
+    offset: np.ndarray,
+    amplitude: np.ndarray,
+    omega: float,
+    phase: float,
+    goal: float | None,
+    model: Any,
+    torque_limit_nm: np.ndarray,
+) -> dict[str, Any]:
+    """A drawn segment as the data set's meta records it (rounded), with its torque peaks."""
     peak_ratio = _peak_ratio(model, offset, amplitude, omega, phase, torque_limit_nm)
     return {
         "family": family,
@@ -403,16 +417,7 @@ def draw_spatial_trajectory(
         amplitude = 0.8 * amplitude
     else:
         offset, amplitude = space.center.copy(), np.zeros(n)
-    peak_ratio = _peak_ratio(model, offset, amplitude, omega, phase, torque_limit_nm)
-    return {
-        "family": family,
-        "offset": [round(float(v), 5) for v in offset],
-        "amplitude": [round(float(v), 5) for v in amplitude],
-        "omega_rad_s": round(omega, 5),
-        "phase_rad": round(phase, 5),
-        "torque_peak_ratio": [round(float(v), 3) for v in peak_ratio],
-        "torque_target_ratio": goal,
-    }
+    return _segment(family, offset, amplitude, omega, phase, goal, model, torque_limit_nm)
 
 
 def _period_clear(
