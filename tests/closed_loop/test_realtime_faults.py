@@ -187,7 +187,11 @@ def test_late_tpdos_are_never_the_current_reading(monkeypatch, loop):
     stalled = int(np.count_nonzero(settled & ~others))
     assert stalled < 0.5 * np.count_nonzero(settled)  # else the run shows little
     j2 = daemon.link.stats.drives[1]
-    assert j2.tpdo_lost == 0 and (j2.tpdo_late == 6 if stalled == 0 else j2.tpdo_late >= 6)
+    # every late TPDO is one of the span's, or one of a start-up cycle where j2 was not
+    # current (a loaded machine's first cycles; no delay is injected there)
+    early = int(np.count_nonzero(~settled & (fresh & 0b010 == 0)))
+    late_max = 6 + early if stalled == 0 else len(t)
+    assert j2.tpdo_lost == 0 and 6 <= j2.tpdo_late <= late_max, (j2, early, stalled)
     # the cycle's q for j2 against the plant's true q at the same SYNC: predicted, not stale
     rows = np.searchsorted(truth["t"], t[span] - 1e-9)
     err = np.abs(rec["q"][span, 1] - truth["q"][rows, 1])
