@@ -22,8 +22,10 @@ is not: a reboot does not change it.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import struct
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import canopen
@@ -170,14 +172,8 @@ class DriveSetup:
     # ------------------------------------------------------------------ transfers
     def _download(self, index: int, sub: int, data: bytes, what: str) -> None:
         self.steps.append(SetupStep(index, sub, data, False, what))
-        try:
+        with self._sdo_errors(index, sub):
             self.node.sdo.download(index, sub, data)
-        except canopen.SdoAbortedError as exc:
-            raise SdoAbortError(self.node_id, index, sub, exc.code) from None
-        except canopen.SdoCommunicationError as exc:
-            raise DriveTimeoutError(
-                f"node {self.node_id}: SDO 0x{index:04X}:{sub:02X}: {exc}"
-            ) from None
 
     def _verify(self, index: int, sub: int, data: bytes, what: str) -> None:
         self.steps.append(SetupStep(index, sub, data, True, what))
@@ -189,8 +185,14 @@ class DriveSetup:
             )
 
     def _upload(self, index: int, sub: int) -> bytes:
-        try:
+        with self._sdo_errors(index, sub):
             return bytes(self.node.sdo.upload(index, sub))
+
+    @contextlib.contextmanager
+    def _sdo_errors(self, index: int, sub: int) -> Iterator[None]:
+        """canopen's SDO errors as ours: an abort with its code, a timeout with the object."""
+        try:
+            yield
         except canopen.SdoAbortedError as exc:
             raise SdoAbortError(self.node_id, index, sub, exc.code) from None
         except canopen.SdoCommunicationError as exc:

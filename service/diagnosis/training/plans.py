@@ -69,6 +69,9 @@ friction moves with temperature and load over a working day."""
 CORNER_SCALES = ((1.15, 1.2), (0.8, 0.85))
 """Corner runs' friction / F̂ with F̂: near the box's top and bottom in turn."""
 
+CORNER_FREE_BOX = ((0.25, 0.3), (0.15, 0.2))
+"""Corner runs' Coulomb and viscous friction without F̂: the top of ``FREE_FRICTION_BOX``."""
+
 POSITION_MARGIN_RAD = 0.15
 """Spatial runs keep this far inside the URDF's position limits."""
 
@@ -152,12 +155,16 @@ Range = tuple[Any, Any]
 """(low, high): floats, or (n,) arrays for per-joint ranges."""
 
 
-def friction_box(config: DaemonConfig, scale: tuple[float, float]) -> tuple[Range, Range]:
+def friction_box(
+    config: DaemonConfig,
+    scale: tuple[float, float],
+    free_box: tuple[Range, Range] = FREE_FRICTION_BOX,
+) -> tuple[Range, Range]:
     """The plant's Coulomb [N·m] and viscous [N·m·s] friction ranges (module doc): the
-    absolute ``FREE_FRICTION_BOX`` without F̂, ``scale`` × F̂ per joint with it."""
+    absolute ``free_box`` without F̂, ``scale`` × F̂ per joint with it."""
     friction = config.observer.friction
     if not friction.coulomb_nm and not friction.viscous_nms:
-        return FREE_FRICTION_BOX
+        return free_box
     n = config.dof
     c = np.asarray(friction.coulomb_nm or (0.0,) * n, dtype=float)
     v = np.asarray(friction.viscous_nms or (0.0,) * n, dtype=float)
@@ -212,10 +219,7 @@ def corner_plans(
                 rng, "fast", model, limits, space, target=CORNER_TARGET
             )
         low, high = (0.97, 0.975) if k % 2 == 0 else (1.025, 1.03)
-        if config.observer.friction.coulomb_nm or config.observer.friction.viscous_nms:
-            coulomb, viscous = friction_box(config, CORNER_SCALES[k % 2])
-        else:
-            coulomb, viscous = (0.25, 0.3), (0.15, 0.2)
+        coulomb, viscous = friction_box(config, CORNER_SCALES[k % 2], CORNER_FREE_BOX)
         plant = draw_plant(rng, n, coulomb, viscous, (low, high))
         generator = _generator(rng, rate_per_min, collision_share)
         index = first_index + k
