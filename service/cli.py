@@ -447,6 +447,13 @@ def _add_telemetry_commands(sub: Any) -> None:
     p.add_argument("--out", required=True, help="the MCAP file to write")
     _zenoh_options(p)
     p.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
+    p.add_argument(
+        "--profile",
+        choices=("json", "ros2"),
+        default="json",
+        help="json: safehrc's JSON schemas; ros2: ROS 2 messages (CDR, ros2msg) that ros2 bag "
+        "play and Foxglove open",
+    )
     p.set_defaults(handler=_cmd_record)
 
 
@@ -526,6 +533,7 @@ def _cmd_record(args: argparse.Namespace) -> int:
         stop=stop,
         duration_s=args.duration,
         log=lambda m: print(m, file=sys.stderr, flush=True),
+        profile=args.profile,
     )
     print(json.dumps(result))
     return EXIT_OK

@@ -431,6 +431,14 @@ def _telemetry_rows(f: dict[str, Any]) -> list[Row]:
             fmt(_get(f, "slow_vs_off", "missed", "off")),
             f"{fmt(_get(f, 'slow_vs_off', 'missed', 'slow'))}; "
             + (", ".join(s.get("faulted_runs", [])) or "none")),
+        Row("telemetry", "ROS 2 joint_states (rmw_zenoh keys, 100 Hz) received on loopback, "
+            "60 s", "—", "—", f"{fmt(_get(f, 'ros2', 'received_pct'))} %"),
+        Row("telemetry", "cycle compute p99 with the ROS 2 topics on ÷ telemetry off; missed "
+            "deadlines per 1000 cycles", "—",
+            f"off ÷ off (noise floor): {fmt(_get(f, 'ros2', 'noise_floor_p99_ratio'))}; "
+            f"{fmt(_get(f, 'ros2', 'missed_per_1000_cycles', 'off'))}",
+            f"{fmt(_get(f, 'ros2', 'compute_p99_ratio'))}; "
+            f"{fmt(_get(f, 'ros2', 'missed_per_1000_cycles', 'ros2'))}"),
     ]  # fmt: skip
 
 

@@ -66,6 +66,7 @@ from safehrc.bench.common import (
 )
 from safehrc.config import DaemonConfig
 from safehrc.runtime.stats import Histogram
+from safehrc.telemetry.ros2_node import decimation, node_namespace
 
 SUBSCRIBER_PORT = 7447  # inside the private namespace: nothing else listens there
 SLOW_MS = 50.0
@@ -105,12 +106,13 @@ def tap_cost(cycles: int = 200_000) -> dict[str, float]:
     return hist.summary()
 
 
-def _run_config(config: DaemonConfig, telemetry: bool) -> DaemonConfig:
+def _run_config(config: DaemonConfig, telemetry: bool, ros2: bool = False) -> DaemonConfig:
     tel = config.telemetry
     zenoh = dataclasses.replace(
         tel.zenoh, mode="peer", listen=(), connect=(f"tcp/127.0.0.1:{SUBSCRIBER_PORT}",)
     )
-    tel = dataclasses.replace(tel, enabled=telemetry, zenoh=zenoh)
+    ros2_config = dataclasses.replace(tel.ros2, enabled=ros2)
+    tel = dataclasses.replace(tel, enabled=telemetry, zenoh=zenoh, ros2=ros2_config)
     # Late TPDOs or an overrun burst on a loaded machine would fault the run (zero torque, no
     # controller), a false CDI stop would hold the arm: generous budgets and CDI decisions
     # that are recorded, not acted on, keep every run doing the same full work throughout.
@@ -131,12 +133,14 @@ def netns_run(
     subscriber: str | None,
     slow_ms: float = SLOW_MS,
 ) -> dict[str, Any]:
-    """One realtime run (plant + daemon [+ subscriber]) in a private netns; the figures."""
+    """One realtime run (plant + daemon [+ subscriber]) in a private netns; the figures.
+    ``subscriber`` fast, slow or ros2 (fast, and the daemon's ROS 2 topics on: the subscriber
+    counts its joint_states too and notes when its liveliness tokens arrive)."""
     from safehrc.telemetry.session import key_prefix
 
     workdir.mkdir(parents=True, exist_ok=True)
     config, scenario = bench_workload(config, workdir)
-    cfg = _run_config(config, telemetry)
+    cfg = _run_config(config, telemetry, ros2=subscriber == "ros2")
     cfg_file = workdir / "bench-config.yaml"
     cfg_file.write_text(config_to_yaml(cfg), encoding="utf-8")
     exe = [sys.executable, "-m", "safehrc.cli"]
@@ -150,6 +154,8 @@ def netns_run(
             sub_cmd += ["--out", str(counts_file)]
             if subscriber == "slow":
                 sub_cmd += ["--slow-ms", str(slow_ms)]
+            if subscriber == "ros2":
+                sub_cmd += ["--ros2-config", str(workdir / "bench-config.yaml")]
             sub_proc = subprocess.Popen([*wrap, *sub_cmd], stderr=subprocess.PIPE, text=True)
             wait_for_line(sub_proc, "subscriber:", timeout_s=30, name="subscriber")
         plant_cmd = ["plant", "--config", str(cfg_file), "--scenario", str(scenario)]
@@ -161,6 +167,7 @@ def netns_run(
             log(f"bench telemetry: {seconds:g} s realtime run, telemetry {_label(subscriber)}")
             run_cmd = ["run", "--config", str(cfg_file), "--duration", str(seconds)]
             run_cmd += ["--out", str(workdir)]
+            spawned_unix = time.time()
             daemon = subprocess.run(
                 [*wrap, *exe, *run_cmd], capture_output=True, text=True, timeout=seconds + 120
             )
@@ -203,6 +210,21 @@ def netns_run(
             "sent": sent,
             "received_pct": round(100.0 * received / sent, 3) if sent else 0.0,
         }
+        if subscriber == "ros2":
+            ros2 = result["telemetry"].get("ros2", {})
+            got = int(counts.get("joint_states", 0))
+            sent = int(ros2.get("joint_states", 0))
+            first = counts.get("tokens_unix")
+            result["ros2"] = {
+                **ros2,
+                "joint_states_received": got,
+                "joint_states_sent": sent,
+                "joint_states_at_rate": int(result["cycles"]) // decimation(cfg),
+                "received_pct": round(100.0 * got / sent, 3) if sent else 0.0,
+                "decode_errors": counts.get("ros2_decode_errors", 0),
+                "tokens": counts.get("tokens", 0),
+                "tokens_after_spawn_s": round(first - spawned_unix, 3) if first else None,
+            }
     return result
 
 
@@ -225,7 +247,10 @@ def bench_telemetry(
     figures["tap_us"] = tap_cost()
     # fast: received/sent over a whole run; then off and slow in blocks A B B A, half a run
     # each, so that a change of background load during the benchmark weighs on both alike.
-    plan: list[tuple[str, float, bool, str | None]] = [("fast", seconds, True, "fast")]
+    plan: list[tuple[str, float, bool, str | None]] = [
+        ("fast", seconds, True, "fast"),
+        ("ros2", seconds, True, "ros2"),
+    ]
     for b in range(BLOCKS):
         k = 2 * b
         plan += [
@@ -254,6 +279,7 @@ def bench_telemetry(
     )
     figures["slow_vs_off"] = compare_slow_off(runs)
     figures["received_pct"] = runs["fast"]["subscriber"]["received_pct"]
+    figures["ros2"] = compare_ros2_off(runs)
     figures["goals"] = evaluate_goals(figures)
     _print_table(figures)
     return figures
@@ -290,6 +316,28 @@ def compare_slow_off(runs: dict[str, Any]) -> dict[str, Any]:
     }
 
 
+def compare_ros2_off(runs: dict[str, Any]) -> dict[str, Any]:
+    """The ROS 2 run (telemetry and its ROS 2 topics on, a fast subscriber) against the
+    telemetry-off runs: compute p99 against their median and their own spread (the noise
+    floor), missed deadlines per second of run against theirs."""
+    off = [r for name, r in runs.items() if name.startswith("off_")]
+    run = runs["ros2"]
+    off_p99 = [r["compute_us"]["p99"] for r in off]
+    off_missed_per_cycle = sum(r["missed"] for r in off) / max(1, sum(r["cycles"] for r in off))
+    return {
+        **run["ros2"],
+        "compute_p99_us": {"off": round(float(np.median(off_p99)), 1),
+                           "ros2": run["compute_us"]["p99"]},
+        "compute_p99_ratio": _ratio(run["compute_us"]["p99"], float(np.median(off_p99))),
+        "noise_floor_p99_ratio": _ratio(max(off_p99), min(off_p99)),
+        "missed_per_1000_cycles": {
+            "off": round(1000.0 * off_missed_per_cycle, 3),
+            "ros2": round(1000.0 * run["missed"] / max(1, run["cycles"]), 3),
+        },
+        "faulted": bool(run["faults"]) or run["mode"] == "FAULT",
+    }  # fmt: skip
+
+
 def evaluate_goals(f: dict[str, Any]) -> list[dict[str, Any]]:
     """The telemetry's goals, measured on this run."""
     s = f["slow_vs_off"]
@@ -310,6 +358,36 @@ def evaluate_goals(f: dict[str, Any]) -> list[dict[str, Any]]:
          and not faulted,
          "value": {"p99_ratio": ratio, "missed_slow": slow, "missed_off": off,
                    "noise_floor_p99_ratio": s["noise_floor_p99_ratio"], "faulted_runs": faulted}},
+        *ros2_goals(f.get("ros2")),
+    ]  # fmt: skip
+
+
+def ros2_goals(r: dict[str, Any] | None) -> list[dict[str, Any]]:
+    """The ROS 2 topics' goals, where the run measured them."""
+    if not r:
+        return []
+    missed = r["missed_per_1000_cycles"]
+    after = r["tokens_after_spawn_s"]
+    return [
+        {"goal": "ROS 2: ≥ 99.9 % of the joint_states samples delivered on loopback",
+         "met": r["received_pct"] >= 99.9 and r["decode_errors"] == 0,
+         "value": {"received": r["joint_states_received"], "sent": r["joint_states_sent"],
+                   "at_rate": r["joint_states_at_rate"],
+                   "pct": r["received_pct"], "decode_errors": r["decode_errors"]}},
+        {"goal": "ROS 2 on: compute p99 within the telemetry-off runs' noise floor, missed "
+         "deadlines no more than theirs (per 1000 cycles)",
+         "met": r["compute_p99_ratio"] is not None and r["noise_floor_p99_ratio"] is not None
+         and r["compute_p99_ratio"] <= max(1.0, r["noise_floor_p99_ratio"])
+         and missed["ros2"] <= max(missed["off"], 0.001) * 1.05 and not r["faulted"],
+         "value": {"p99_ratio": r["compute_p99_ratio"],
+                   "noise_floor_p99_ratio": r["noise_floor_p99_ratio"], "missed": missed}},
+        {"goal": "ROS 2: node and publisher tokens seen by the subscriber (the time from the "
+         "daemon process's spawn: interpreter, model build and kernels included)",
+         "met": r["tokens"] >= 4 and after is not None,
+         "value": {"tokens": r["tokens"], "after_spawn_s": after}},
+        {"goal": "ROS 2: tokens declared within 1 s of the telemetry thread's start",
+         "met": (r.get("tokens_declared_after_start_s") or 1e9) <= 1.0,
+         "value": r.get("tokens_declared_after_start_s")},
     ]  # fmt: skip
 
 
@@ -356,12 +434,60 @@ def _print_table(f: dict[str, Any]) -> None:
     if s["faulted_runs"]:
         print(f"runs that faulted (they measured FAULT's cycle): {', '.join(s['faulted_runs'])}")
     print(f"fast subscriber received {f['received_pct']} % of the state samples")
+    r = f.get("ros2")
+    if r:
+        print(
+            f"ROS 2 on: joint_states {r['joint_states_received']}/{r['joint_states_sent']} "
+            f"({r['received_pct']} %; cycles ÷ decimation {r['joint_states_at_rate']}), "
+            f"{r['tokens']} liveliness tokens "
+            f"{r['tokens_after_spawn_s']} s after the daemon's spawn; compute p99 "
+            f"{r['compute_p99_us']} µs ×{r['compute_p99_ratio']} (off runs differ by up to "
+            f"×{r['noise_floor_p99_ratio']}); missed per 1000 cycles {r['missed_per_1000_cycles']}"
+        )
     b = f["busy_loop"]
     print(f"the sleep loop busy {b['busy_us']:g} µs per cycle, {f['seconds'] / 2:g} s: missed "
           f"{b['missed']} ({b['overruns']} overruns + {b['skipped_slots']} skipped)")  # fmt: skip
 
 
 # ---------------------------------------------------------------------------- the subscriber
+def _ros2_subscribers(session: Any, config_file: str, counts: dict[str, Any], lock: Any) -> list:
+    """joint_states on its rmw_zenoh key, decoded by rosbags, and the ROS 2 graph's liveliness
+    tokens (the first one's arrival time, Unix s)."""
+    import zenoh
+
+    from safehrc.config import load_config
+    from safehrc.telemetry import ros2
+
+    config = load_config(config_file)
+    r = config.telemetry.ros2
+    topic = f"{node_namespace(config)}/joint_states"
+    counts.update(joint_states=0, ros2_decode_errors=0, tokens=0, tokens_unix=None)
+
+    def on_joint_state(sample: Any) -> None:
+        try:
+            ros2.deserialize(sample.payload.to_bytes(), ros2.JOINT_STATE)
+            ros2.parse_attachment(sample.attachment.to_bytes())
+        except Exception:
+            with lock:
+                counts["ros2_decode_errors"] += 1
+            return
+        with lock:
+            counts["joint_states"] += 1
+
+    def on_token(sample: Any) -> None:
+        if sample.kind != zenoh.SampleKind.PUT:  # a token's end (the daemon stopping)
+            return
+        with lock:
+            counts["tokens"] += 1
+            counts["tokens_unix"] = counts["tokens_unix"] or time.time()
+
+    return [
+        session.declare_subscriber(ros2.topic_key(r.domain_id, topic, ros2.JOINT_STATE),
+                                   on_joint_state),
+        session.liveliness().declare_subscriber(f"{ros2.ADMIN_SPACE}/{r.domain_id}/**", on_token),
+    ]  # fmt: skip
+
+
 def subscriber_main(argv: list[str] | None = None) -> int:
     """A counting subscriber (``python -m safehrc.bench.telemetry``), fast or slow."""
     import zenoh
@@ -375,6 +501,9 @@ def subscriber_main(argv: list[str] | None = None) -> int:
     parser.add_argument("--prefix", required=True)
     parser.add_argument("--out", required=True)
     parser.add_argument("--slow-ms", type=float, default=0.0)
+    parser.add_argument(
+        "--ros2-config", default=None, help="the daemon's config: count its ROS 2 joint_states"
+    )
     args = parser.parse_args(argv)
     counts: dict[str, Any] = {"received": 0, "batches": 0, "gaps": 0, "restarts": 0}
     state: dict[str, Any] = {"boot": None, "next": None}
@@ -409,8 +538,11 @@ def subscriber_main(argv: list[str] | None = None) -> int:
             time.sleep(args.slow_ms / 1000.0)
     else:
         callback = session.declare_subscriber(key, lambda s: count(s.payload.to_bytes()))
+        ros2_config = args.ros2_config
+        keep = _ros2_subscribers(session, ros2_config, counts, lock) if ros2_config else []
         print(f"subscriber: ready ({callback.key_expr})", file=sys.stderr, flush=True)
         stop.wait()
+        del keep
     with lock:
         Path(args.out).write_text(json.dumps(counts) + "\n", encoding="utf-8")
     with contextlib.suppress(Exception):  # a blocked (slow) session may not close in time

@@ -39,6 +39,7 @@ from safehrc.config.sections import (
     LoopConfig,
     ReactionConfig,
     RealtimeConfig,
+    Ros2Config,
     Segment,
     StopConfig,
     SupervisorConfig,
@@ -73,6 +74,7 @@ __all__ = [
     "ObserverConfig",
     "ReactionConfig",
     "RealtimeConfig",
+    "Ros2Config",
     "Segment",
     "SlidingModeConfig",
     "StopConfig",
@@ -240,7 +242,8 @@ def validate_cdi(config: DaemonConfig, file: str) -> None:
 
 
 def validate_telemetry(config: DaemonConfig, file: str) -> None:
-    """Ring larger than a batch; the Zenoh config file exists (the secret is checked at start)."""
+    """Ring larger than a batch; the ROS 2 topics on telemetry and no faster than the cycle; the
+    Zenoh config file exists (the secret is checked at start)."""
     tel = config.telemetry
     if tel.ring_capacity < 2 * tel.batch:
         raise ConfigError(
@@ -255,6 +258,20 @@ def validate_telemetry(config: DaemonConfig, file: str) -> None:
             "telemetry.thread_priority",
             f"a priority below the cycle's (realtime.priority {config.realtime.priority})",
             tel.thread_priority,
+        )
+    if tel.ros2.enabled and not tel.enabled:
+        raise ConfigError(
+            file,
+            "telemetry.ros2.enabled",
+            "telemetry.enabled true (the ROS 2 topics are its)",
+            True,
+        )
+    if tel.ros2.enabled and tel.ros2.rate_hz > config.loop.rate_hz:
+        raise ConfigError(
+            file,
+            "telemetry.ros2.rate_hz",
+            f"at most the cycle's rate (loop.rate_hz {config.loop.rate_hz:g})",
+            tel.ros2.rate_hz,
         )
     zfile = tel.zenoh.config_file
     if zfile is not None and not config.resolve(zfile).is_file():

@@ -387,6 +387,36 @@ class ZenohConfig:
     )
 
 
+_ROS_NAMESPACE = re.compile(r"^(/[A-Za-z_][A-Za-z0-9_]*)+$")
+
+
+def _check_ros_namespace(value: str) -> str | None:
+    """A fully qualified ROS 2 namespace: '/'-separated tokens of [A-Za-z0-9_], none empty
+    and none starting with a digit (rcl's rules)."""
+    if _ROS_NAMESPACE.match(value):
+        return None
+    return "a ROS 2 namespace like /safehrc/planar3 (tokens of [A-Za-z0-9_], not digit-first)"
+
+
+@dataclass(frozen=True)
+class Ros2Config:
+    """ROS 2 topics as ROS 2's Zenoh middleware (rmw_zenoh) keys them, from the telemetry
+    thread (docs/telemetry.md): ``ros2 topic echo`` sees them through the same router."""
+
+    enabled: bool = param(False, doc="publish joint_states, external_torque and /diagnostics")
+    domain_id: int = param(0, ge=0, le=232, doc="ROS_DOMAIN_ID of the topics' keys")
+    namespace: str | None = param(
+        None, check=_check_ros_namespace, doc="the node's namespace; default /safehrc/<robot>"
+    )
+    rate_hz: float = param(
+        100.0,
+        units="Hz",
+        ge=1,
+        le=1000,
+        doc="joint_states / external_torque rate: every round(loop.rate_hz / rate_hz)-th cycle",
+    )
+
+
 @dataclass(frozen=True)
 class CommandsConfig:
     """Operator commands under <key_prefix>/cmd/* (HMAC-SHA256, timestamp + nonce)."""
@@ -432,6 +462,7 @@ class TelemetryConfig:
     )
     zenoh: ZenohConfig = param(ZenohConfig())
     commands: CommandsConfig = param(CommandsConfig())
+    ros2: Ros2Config = param(Ros2Config())
 
 
 @dataclass(frozen=True)

@@ -1,5 +1,8 @@
 """MCAP recording: ``safehrc record --out FILE.mcap`` live over Zenoh, ``safehrc sim --mcap``.
 
+This module's profile (the default, ``--profile json``) is described below; ``--profile ros2``
+writes ROS 2 messages instead (safehrc.telemetry.mcap_ros2).
+
 MCAP with JSON messages and JSON Schemas (message encoding ``json``, schema encoding
 ``jsonschema``), which Foxglove and PlotJuggler open as they are. Topics, per daemon prefix P:
 
@@ -22,12 +25,15 @@ import threading
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, TYPE_CHECKING, Any
 
 import numpy as np
 
 from safehrc.codes import MODE_NAMES
 from safehrc.telemetry.wire import StateBatch, WireError, decode_json, decode_state
+
+if TYPE_CHECKING:
+    from safehrc.telemetry.mcap_ros2 import Ros2McapRecorder
 
 _VECTOR = {"type": "array", "items": {"type": "number"}}
 SCHEMAS: dict[str, dict[str, Any]] = {
@@ -251,11 +257,19 @@ def run_record(
     status_period_s: float = 1.0,
     log: Callable[[str], None] = print,
     ready: threading.Event | None = None,
+    profile: str = "json",
 ) -> dict[str, Any]:
-    """Subscribe to every matching daemon and write the MCAP until ``stop``/``duration_s``."""
+    """Subscribe to every matching daemon and write the MCAP until ``stop``/``duration_s``:
+    ``profile`` json (this module's schemas) or ros2 (``mcap_ros2.Ros2McapRecorder``)."""
     import zenoh
 
-    recorder = McapRecorder(out)
+    recorder: McapRecorder | Ros2McapRecorder
+    if profile == "ros2":
+        from safehrc.telemetry.mcap_ros2 import Ros2McapRecorder
+
+        recorder = Ros2McapRecorder(out)
+    else:
+        recorder = McapRecorder(out)
     lost: dict[str, int] = {}
     next_seq: dict[tuple[str, int], int] = {}
     decode_errors = [0]
@@ -300,7 +314,7 @@ def run_record(
             subscribers.append(session.declare_subscriber(f"{prefix}/state", on_state))
             subscribers.append(session.declare_subscriber(f"{prefix}/events", json_topic("events")))
             subscribers.append(session.declare_subscriber(f"{prefix}/cdi", json_topic("cdi")))
-        log(f"record: writing {out} (prefixes {', '.join(prefixes)})")
+        log(f"record: writing {out} ({profile} profile; prefixes {', '.join(prefixes)})")
         if ready is not None:
             ready.set()
         end = None if duration_s is None else time.monotonic() + duration_s
@@ -319,6 +333,7 @@ def run_record(
         recorder.close()
     return {
         "out": str(out),
+        "profile": profile,
         "messages": dict(recorder.counts),
         "lost_samples": lost,
         "decode_errors": decode_errors[0],

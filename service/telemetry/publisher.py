@@ -38,6 +38,8 @@ from safehrc.config import DaemonConfig
 from safehrc.telemetry.auth import REASONS, CommandVerifier, Verdict, load_secret
 from safehrc.telemetry.commands import CommandInbox, PendingCommand, execute, task_state
 from safehrc.telemetry.ring import RecordReader
+from safehrc.telemetry.ros2 import Health
+from safehrc.telemetry.ros2_node import Ros2Node
 from safehrc.telemetry.session import daemon_zenoh_config, key_prefix
 from safehrc.telemetry.wire import (
     JSON_ENCODING,
@@ -184,6 +186,8 @@ class TelemetryService:
         }
         self.accepted = 0
         self.rejected = dict.fromkeys(REASONS, 0)
+        self.ros2 = Ros2Node(config, self.prefix) if tel.ros2.enabled else None
+        """The daemon as a ROS 2 node (``telemetry.ros2``), or None."""
 
     # ------------------------------------------------------------------ lifecycle
     def attach(self, daemon: DaemonPort) -> None:
@@ -244,6 +248,7 @@ class TelemetryService:
                 0, self.tap.cdi_noted - self.counters["cdi_published"] - len(self.tap.cdi)
             ),
             "session": "open" if self._session is not None else "closed",
+            **({"ros2": self.ros2.stats()} if self.ros2 is not None else {}),
         }
 
     # ------------------------------------------------------------------ the thread
@@ -331,6 +336,9 @@ class TelemetryService:
             "status": session.declare_queryable(keys.status, zenoh.handlers.RingChannel(16)),
             "cmd": session.declare_queryable(keys.commands, zenoh.handlers.RingChannel(64)),
         }
+        if self.ros2 is not None:
+            self.ros2.open(session)
+            self.ros2.declared_after_s = round(time.monotonic() - self._started_mono, 4)
         self._session = session
         self.counters["session_opens"] += 1
         self._open_failed_logged = False
@@ -349,6 +357,8 @@ class TelemetryService:
     def _close(self) -> None:
         session, self._session = self._session, None
         self._entities = {}
+        if self.ros2 is not None:
+            self.ros2.close()
         if session is not None:
             with contextlib.suppress(Exception):
                 session.close()
@@ -360,6 +370,7 @@ class TelemetryService:
         if self._session is not None:
             self._serve_status()
             self._serve_commands()
+            self._publish_health()
         self._answer_pending(final)
 
     # ------------------------------------------------------------------ publishing
@@ -382,6 +393,9 @@ class TelemetryService:
             if publisher is None:
                 self.counters["unpublished"] += count
                 continue
+            if self.ros2 is not None:
+                samples = np.frombuffer(records, ring.dtype)
+                self.ros2.publish_samples(seq, samples, self._t0_unix_ns)
             payload = pack_state(
                 n,
                 count,
@@ -426,6 +440,21 @@ class TelemetryService:
             with contextlib.suppress(Exception):
                 publisher.put(encode_json(message))
                 self.counters["cdi_published"] += 1
+
+    def _publish_health(self) -> None:
+        """``/diagnostics`` of the ROS 2 node: at 1 Hz, and when the mode, the CDI's decision
+        or the events change."""
+        daemon = self.daemon
+        if self.ros2 is None or daemon is None:
+            return
+        cdi = daemon.cdi
+        key = (daemon.mode, cdi.decision if cdi is not None else None, len(daemon.events))
+
+        def health() -> Health:
+            view = None if cdi is None else (CLASSES[cdi.decision], float(cdi.confidence))
+            return Health(self.prefix, self.status(), view)
+
+        self.ros2.publish_health(key, health)
 
     # ------------------------------------------------------------------ status
     def status(self) -> dict[str, Any]:
