@@ -38,7 +38,7 @@ MINUTES = 24.0
 
 
 def scenarios(name: str, config: Path) -> list[Any]:
-    from safehrc.bench.cdi import free_motion_scenarios, report_only
+    from safehrc.bench.cdi import FREE_MOTION_MINUTES, free_motion_scenarios, report_only
     from safehrc.config import load_config
     from safehrc.evaluation.cdi_streams import eval_scenarios
 
@@ -49,7 +49,9 @@ def scenarios(name: str, config: Path) -> list[Any]:
         "held_out": lambda: eval_scenarios(cfg, seed=20_000, minutes=MINUTES),
         "second": lambda: eval_scenarios(cfg, seed=50_000, minutes=MINUTES),
         "tuning_free": lambda: free_motion_scenarios(cfg, seed=40_000, minutes=quarter),
-        "free_motion": lambda: free_motion_scenarios(cfg, seed=30_000, minutes=third),
+        "free_motion": lambda: free_motion_scenarios(
+            cfg, seed=30_000, minutes=third, at_least=FREE_MOTION_MINUTES
+        ),
     }
     return streams[name]()
 

@@ -179,6 +179,11 @@ def aggregate(per_run: Sequence[dict[str, Any]], period_s: float) -> dict[str, A
 FREE_FAST_MINUTES = 10.0
 """Simulated minutes of fast free motion near the torque limits in each free-motion set."""
 
+FREE_MOTION_MINUTES = 30.0
+"""The held-out free motion's least length: runs at the corners of the plant-variation box
+fill it up (the encoder-only goal: no false alarm in ≥ 30 min of free motion, friction-heavy
+fast runs at the box's corners included)."""
+
 
 def alarms_by_run(
     runs: Sequence[dict[str, Any]], metrics: Sequence[dict[str, Any]]
@@ -193,11 +198,15 @@ def alarms_by_run(
     ]  # fmt: skip
 
 
-def free_motion_scenarios(config: DaemonConfig, seed: int, minutes: float) -> list[Any]:
-    """Held-out free motion: the evaluation stream's trajectories without interactions, and
-    ``FREE_FAST_MINUTES`` of fast motion near the torque limits — the planar arm's
-    ``config/scenarios/cdi-free-fast.yaml``; for a spatial arm, runs at the corners of the
-    plant-variation box (``cdi_streams.corner_free_scenarios``, seed ``seed``)."""
+def free_motion_scenarios(
+    config: DaemonConfig, seed: int, minutes: float, *, at_least: float = 0.0
+) -> list[Any]:
+    """Held-out free motion: ``minutes`` of the evaluation stream's trajectories without
+    interactions, then fast motion near the torque limits — the planar arm's
+    ``config/scenarios/cdi-free-fast.yaml`` (``FREE_FAST_MINUTES``) — and runs at the corners
+    of the plant-variation box (``cdi_streams.corner_free_scenarios``, seed ``seed``): at least
+    ``FREE_FAST_MINUTES`` of them on a spatial arm, and as many as bring the set to
+    ``at_least`` minutes."""
     from safehrc.config import PROJECT_ROOT
     from safehrc.diagnosis.training.plans import workspace
     from safehrc.evaluation.cdi_streams import corner_free_scenarios, eval_scenarios
@@ -208,14 +217,22 @@ def free_motion_scenarios(config: DaemonConfig, seed: int, minutes: float) -> li
         dataclasses.replace(s, name="cdi-free", disturbances=())
         for s in eval_scenarios(config, seed=seed, minutes=minutes)
     ]
-    if workspace(config, robot_model(config)) is not None:
-        return [*runs, *corner_free_scenarios(config, seed, FREE_FAST_MINUTES)]
-    fast = load_scenario(
-        PROJECT_ROOT / "config/scenarios/cdi-free-fast.yaml",
-        config.dof,
-        [j.node_id for j in config.joints],
-    )
-    return [*runs, fast]
+    if workspace(config, robot_model(config)) is None:
+        runs.append(
+            load_scenario(
+                PROJECT_ROOT / "config/scenarios/cdi-free-fast.yaml",
+                config.dof,
+                [j.node_id for j in config.joints],
+            )
+        )
+        corners = 0.0
+    else:
+        corners = FREE_FAST_MINUTES
+    so_far = sum(s.duration_s for s in runs) / 60.0
+    corners = max(corners, at_least - so_far)
+    if corners > 1e-9:
+        runs.extend(corner_free_scenarios(config, seed, corners))
+    return runs
 
 
 def _record_job(job: tuple[DaemonConfig, Any]) -> dict[str, Any]:
@@ -247,7 +264,9 @@ def bench_cdi(
         # alarms of a threshold come from, so the equal-alarm tuning can see them
         "tuning_free": free_motion_scenarios(cfg, seed=40_000, minutes=max(2.0, minutes / 4)),
         "held_out": eval_scenarios(cfg, seed=20_000, minutes=minutes),
-        "free_motion": free_motion_scenarios(cfg, seed=30_000, minutes=max(2.0, minutes / 3)),
+        "free_motion": free_motion_scenarios(
+            cfg, seed=30_000, minutes=max(2.0, minutes / 3), at_least=FREE_MOTION_MINUTES
+        ),
     }
     workers = jobs or min(2, os.cpu_count() or 1)
     records: dict[str, list[dict[str, Any]]] = {}
@@ -464,7 +483,11 @@ def encoder_goals(figures: dict[str, Any]) -> list[tuple[str, bool, Any]]:
             (contact["median"] or 1e9) <= 20.0 and (contact["p95"] or 1e9) <= 50.0,
             contact,
         ),
-        ("no false alarm in free motion", free["false_alarms"] == 0, free["false_alarms"]),
+        (
+            f"no false alarm in ≥ {FREE_MOTION_MINUTES:g} min of free motion",
+            free["false_alarms"] == 0 and free["free_minutes"] >= FREE_MOTION_MINUTES - 0.5,
+            {"false_alarms": free["false_alarms"], "free_minutes": free["free_minutes"]},
+        ),
         (
             "≤ 0.5 false alarms / 10 min in the interaction runs' free stretches",
             (held["false_alarms_per_10min"] or 0) <= 0.5,
