@@ -16,6 +16,7 @@ from typing import Any
 
 import can
 
+from safehrc.drivers.can_log import CanLog, LoggingBus
 from safehrc.drivers.lockstep_bus import LockstepBus
 from safehrc.drivers.spec import BusSpec, LinkSpec
 from safehrc.errors import BusError
@@ -80,13 +81,25 @@ def open_bus(bus: BusSpec, channel: str, *, receive_own_messages: bool | None = 
 
 @contextmanager
 def open_buses(
-    spec: LinkSpec, *, receive_own_messages: bool | None = None
+    spec: LinkSpec,
+    *,
+    receive_own_messages: bool | None = None,
+    can_log: CanLog | None = None,
+    log_names: Mapping[str, str] | None = None,
 ) -> Iterator[Mapping[str, can.BusABC]]:
-    """Open one bus per channel of the spec (joint order) and shut all down on exit."""
+    """Open one bus per channel of the spec (joint order) and shut all down on exit.
+
+    With ``can_log`` every bus is a ``drivers.can_log.LoggingBus``: each frame sent and received
+    goes into the trace, under the channel's name in ``log_names`` (a run's own channel names,
+    e.g. ``safehrc sim``'s per-run ones, logged as the config spells them) or its own."""
     buses: dict[str, can.BusABC] = {}
+    names = log_names or {}
     try:
         for channel in spec.channels():
-            buses[channel] = open_bus(spec.bus, channel, receive_own_messages=receive_own_messages)
+            bus = open_bus(spec.bus, channel, receive_own_messages=receive_own_messages)
+            if can_log is not None:
+                bus = LoggingBus(bus, can_log, names.get(channel, channel))
+            buses[channel] = bus
         yield buses
     finally:
         for bus in buses.values():

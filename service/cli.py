@@ -76,6 +76,7 @@ def _build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=None, help="override the scenario's seed")
     p.add_argument("--no-plots", action="store_true")
     p.add_argument("--mcap", default=None, metavar="FILE", help="also write the run as MCAP")
+    _can_log_option(p)
     p.set_defaults(handler=_cmd_sim)
 
     p = sub.add_parser("run", help="the realtime daemon (what systemd starts)")
@@ -88,6 +89,7 @@ def _build_parser() -> argparse.ArgumentParser:
         help="keep STOPPED/FAULT across restarts in this file (the service: "
         "/var/lib/safehrc/latch.json); a latched or unclean previous run starts in FAULT",
     )
+    _can_log_option(p)
     p.set_defaults(handler=_cmd_run)
 
     p = sub.add_parser("plant", help="the simulated drives + plant as a realtime process")
@@ -102,7 +104,23 @@ def _build_parser() -> argparse.ArgumentParser:
         help="run at SCHED_FIFO with this priority (it stands in for drive firmware, which "
         "answers every SYNC at once; keep it below the daemon's)",
     )
+    _can_log_option(p)
     p.set_defaults(handler=_cmd_plant)
+
+    p = sub.add_parser("trace", help="print a recorded CAN trace decoded as CANopen")
+    p.add_argument("trace", help="the trace file (.asc, .blf, .log, .mf4)")
+    p.add_argument("--config", default=DEFAULT_CONFIG, help="the arm whose drives are on it")
+    p.add_argument("--limit", type=int, default=None, help="print at most this many frames")
+    p.set_defaults(handler=_cmd_trace)
+
+    p = sub.add_parser(
+        "replay", help="the daemon's decode, estimator, CDI and reactions over a recorded trace"
+    )
+    p.add_argument("trace", help="the trace file (.asc, .blf, .log, .mf4)")
+    p.add_argument("--config", default=DEFAULT_CONFIG)
+    p.add_argument("--out", default=None, help="write metrics.json, events.jsonl, telemetry.npz")
+    p.add_argument("--no-plots", action="store_true")
+    p.set_defaults(handler=_cmd_replay)
 
     p = sub.add_parser(
         "bench",
@@ -169,6 +187,49 @@ def _build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="docs/configuration.md", help="the file to write ('-': print)")
     p.set_defaults(handler=_cmd_docs)
     return parser
+
+
+def _can_log_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--can-log",
+        default=None,
+        metavar="FILE",
+        help="write every frame sent and received to FILE (python-can's writers by suffix: "
+        ".asc, .blf, .log = candump -L, .mf4 with asammdf)",
+    )
+
+
+def _can_log_path(args: argparse.Namespace) -> Path | None:
+    """``--can-log FILE`` checked before anything runs (a bad suffix is exit 2)."""
+    if args.can_log is None:
+        return None
+    from safehrc.drivers.can_log import check_log_path
+
+    return check_log_path(args.can_log)
+
+
+def _cmd_trace(args: argparse.Namespace) -> int:
+    from safehrc.evaluation.replay import print_trace
+
+    print_trace(Path(args.trace), _config(args.config), limit=args.limit)
+    return EXIT_OK
+
+
+def _cmd_replay(args: argparse.Namespace) -> int:
+    from safehrc.evaluation.replay import replay_trace
+
+    out = Path(args.out) if args.out else None
+    result = replay_trace(Path(args.trace), _config(args.config), out, plots=not args.no_plots)
+    m = result.metrics
+    print(
+        f"{args.trace}: {m['cycles']} cycles ({m['duration_s']} s) replayed; "
+        f"CDI decisions {len(m['cdi']['decisions'])}, mode changes "
+        f"{len(m['reaction']['mode_changes'])}, faults {len(m['faults'])}; gaps: "
+        f"{m['trace']['gaps']['tpdo_missing']} TPDOs, {m['trace']['gaps']['rpdo_missing']} RPDOs"
+    )
+    if out is not None:
+        print(f"report: {out.resolve()} (metrics.json, events.jsonl, telemetry.npz)")
+    return EXIT_OK
 
 
 def _cmd_kernels(args: argparse.Namespace) -> int:
@@ -238,6 +299,7 @@ def _cmd_sim(args: argparse.Namespace) -> int:
     config = _config(args.config)
     scenario = _scenario(args.scenario, config)
     out = Path(args.out)
+    can_log = _can_log_path(args)
     with _progress(scenario.name) as progress:
         result = run_simulation(
             config,
@@ -247,6 +309,7 @@ def _cmd_sim(args: argparse.Namespace) -> int:
             plots=not args.no_plots,
             progress=progress,
             log=lambda m: print(m, file=sys.stderr),
+            can_log=can_log,
         )
     m = result.metrics
     rmse = ", ".join(f"{v:.2e}" for v in m["control"]["tracking_rmse_rad"])
@@ -256,6 +319,8 @@ def _cmd_sim(args: argparse.Namespace) -> int:
         f"faults {len(m['faults'])}; bus load {m['bus']['load_pct']:.1f} %"
     )
     print(f"report: {out.resolve()} (metrics.json, events.jsonl, telemetry.npz, *.png)")
+    if can_log is not None:
+        print(f"can log: {can_log.resolve()} ({m['can_log']['frames']} frames)")
     if args.mcap:
         _write_sim_mcap(args.mcap, config, scenario, result)
     return EXIT_OK
@@ -306,6 +371,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from safehrc.telemetry import telemetry_service
 
     config = _config(args.config)
+    can_log = _can_log_path(args)
     log = functools.partial(print, file=sys.stderr, flush=True)
     telemetry = telemetry_service(config, log=log)  # an insecure secret fails here, exit 2
     stop = _stop_on_signals()
@@ -317,6 +383,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         log=log,
         latch_file=Path(args.latch_file) if args.latch_file else None,
         telemetry=telemetry,
+        can_log=can_log,
     )
     print(json.dumps(result["loop"]["compute_us"]), file=sys.stderr)
     return EXIT_FAULT if result["mode"] == "FAULT" else EXIT_OK
@@ -327,6 +394,7 @@ def _cmd_plant(args: argparse.Namespace) -> int:
 
     config = _config(args.config)
     scenario = _scenario(args.scenario, config)
+    can_log = _can_log_path(args)
     if args.priority is not None:
         from safehrc.runtime.realtime import sched_fifo
 
@@ -341,6 +409,7 @@ def _cmd_plant(args: argparse.Namespace) -> int:
         duration_s=args.duration,
         out_dir=Path(args.out) if args.out else None,
         log=lambda m: print(m, file=sys.stderr, flush=True),
+        can_log=can_log,
     )
     return EXIT_OK
 

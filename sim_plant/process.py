@@ -6,6 +6,7 @@ produces the SYNC and however late it comes; it never reads a clock for the dyna
 
 from __future__ import annotations
 
+import contextlib
 import threading
 import time
 from collections.abc import Callable
@@ -16,6 +17,7 @@ import numpy as np
 
 from safehrc.config import DaemonConfig
 from safehrc.drivers.bus import open_buses
+from safehrc.drivers.can_log import CanLog
 from safehrc.runtime.drives import link_spec
 from safehrc.sim_plant.plant import SimulatedPlant
 from safehrc.sim_plant.scenario import Scenario
@@ -29,12 +31,20 @@ def run_plant(
     duration_s: float | None = None,
     out_dir: Path | None = None,
     log: Callable[[str], None] = print,
+    can_log: Path | None = None,
 ) -> SimulatedPlant:
-    """Serve frames until ``stop`` is set or ``duration_s`` of wall time has passed."""
+    """Serve frames until ``stop`` is set or ``duration_s`` of wall time has passed.
+
+    ``can_log``: a trace of the plant's side of every bus (``drivers.can_log``, realtime: a
+    full queue drops and counts, never delays an answer)."""
     capacity = scenario.cycles(config.period_s) + 10
     if duration_s is not None:
         capacity = max(capacity, int(duration_s / config.period_s) + 1000)
-    with open_buses(link_spec(config), receive_own_messages=False) as buses:
+    trace = None if can_log is None else CanLog(can_log)
+    with (
+        trace or contextlib.nullcontext(),
+        open_buses(link_spec(config), receive_own_messages=False, can_log=trace) as buses,
+    ):
         plant = SimulatedPlant(config, scenario, buses, truth_capacity=capacity)
         plant.boot()
         log(f"plant: {len(plant.drives)} simulated drives on {', '.join(buses)}")
@@ -42,6 +52,8 @@ def run_plant(
         while not stop.is_set() and (end is None or time.monotonic() < end):
             plant.serve(0.05)
         log(f"plant: {plant.cycle} SYNC periods simulated")
+    if trace is not None:
+        log(f"plant: can log: {trace.frames} frames to {trace.path}, {trace.dropped} dropped")
     if out_dir is not None:
         out_dir.mkdir(parents=True, exist_ok=True)
         arrays: dict[str, Any] = plant.truth.arrays()  # (numpy's stub reads ** as allow_pickle)

@@ -11,6 +11,7 @@ on, everything runs in one thread (SYNC → plant.pump() → read), bit-for-bit 
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import itertools
 import json
@@ -24,6 +25,7 @@ from typing import Any
 from safehrc.codes import MODE_NAMES
 from safehrc.config import BusConfig, DaemonConfig
 from safehrc.drivers.bus import LOCKSTEP, in_process, open_buses
+from safehrc.drivers.can_log import CanLog
 from safehrc.errors import ConfigError
 from safehrc.evaluation.metrics import compute_metrics
 from safehrc.evaluation.run_files import write_run
@@ -131,8 +133,13 @@ def run_simulation(
     log: Callable[[str], None] | None = None,
     transport: BusConfig | None = None,
     interface: str = LOCKSTEP,
+    can_log: Path | None = None,
 ) -> SimResult:
     """Run a scenario to its end; write the run's files when ``out_dir`` is given.
+
+    ``can_log``: a trace file (``drivers.can_log``: .asc, .blf, .log, .mf4) of every frame the
+    daemon's side sends and receives, complete, stamped with the simulated time, under the
+    config's channel names; ``metrics["can_log"]`` says how many frames it holds.
 
     ``transport`` (e.g. socketcan on vcan0) replaces the in-process bus; the run stays
     lockstep, waiting for frames instead of finding them queued. ``interface`` picks the
@@ -154,9 +161,19 @@ def run_simulation(
     cycles = scenario.cycles(period)
     wall0 = time.perf_counter()
     wait_s = None if in_process(cfg.bus.interface) else 1.0
+    trace = None if can_log is None else CanLog(can_log, period_s=period)
+    names = (  # the run's own channel names -> the config's
+        {}
+        if transport is not None
+        else {
+            run.channel or cfg.bus.channel: own.channel or config.bus.channel
+            for run, own in zip(cfg.joints, config.joints, strict=True)
+        }
+    )
     with (
+        trace or contextlib.nullcontext(),  # closed (flushed) after the buses
         open_buses(link_spec(cfg), receive_own_messages=False) as plant_buses,
-        open_buses(link_spec(cfg)) as daemon_buses,
+        open_buses(link_spec(cfg), can_log=trace, log_names=names) as daemon_buses,
     ):
         plant = SimulatedPlant(cfg, scenario, plant_buses, truth_capacity=cycles + 10)
         clock = LockstepClock(plant, wait_s)
@@ -203,6 +220,8 @@ def run_simulation(
         "loop_wall_s": round(loop_wall, 3),
         "loop_realtime_factor": round(cycles * period / loop_wall, 2) if loop_wall > 0 else None,
     }
+    if trace is not None:
+        metrics["can_log"] = trace.summary()
     files: list[Path] = []
     if out_dir is not None:
         meta = {

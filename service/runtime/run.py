@@ -20,6 +20,7 @@ put the arm back into its task by itself.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import threading
@@ -33,6 +34,7 @@ import numpy as np
 from safehrc.codes import FaultKind, Mode
 from safehrc.config import DaemonConfig
 from safehrc.drivers.bus import open_buses
+from safehrc.drivers.can_log import CanLog
 from safehrc.runtime.clock import RealtimeClock
 from safehrc.runtime.daemon import Daemon
 from safehrc.runtime.drives import link_spec
@@ -93,17 +95,28 @@ def run_daemon(
     log: Callable[[str], None] = print,
     latch_file: Path | None = None,
     telemetry: Telemetry | None = None,
+    can_log: Path | None = None,
 ) -> dict[str, Any]:
     """Configure, activate, cycle until stopped, shut down; returns the daemon's summary.
 
     ``telemetry`` (``safehrc.telemetry.telemetry_service``; none by default) is attached to
-    the daemon, started before the realtime setup and stopped after the shutdown."""
+    the daemon, started before the realtime setup and stopped after the shutdown.
+    ``can_log``: a trace of every frame on every bus (``drivers.can_log``), written by a thread
+    off the cycle; frames a full queue dropped are counted in ``summary["can_log"]``."""
     Latch(latch_file).check()  # before any bus: a latch that cannot be kept is bad input
     latch = Latch(latch_file, background=True)  # no fsync in the cycle's thread
     left = latch.previous()  # before anything moves: what the last run left
     try:
         return _run(
-            config, stop, duration_s, out_dir, log, latch, left, telemetry or NullTelemetry()
+            config,
+            stop,
+            duration_s,
+            out_dir,
+            log,
+            latch,
+            left,
+            telemetry or NullTelemetry(),
+            can_log,
         )
     finally:
         latch.close()
@@ -120,6 +133,7 @@ def _run(
     latch: Latch,
     left: dict[str, Any] | None,
     telemetry: Telemetry,
+    can_log: Path | None = None,
 ) -> dict[str, Any]:
     duration = duration_s if duration_s is not None else config.loop.duration_s
     notifier = Notifier()
@@ -128,7 +142,12 @@ def _run(
     clock = RealtimeClock(
         config.period_s, loop.read_deadline_us * 1e-6, loop.sync, spin_s=loop.spin_us * 1e-6
     )
-    with open_buses(link_spec(config)) as buses, telemetry:
+    trace = None if can_log is None else CanLog(can_log)
+    with (
+        trace or contextlib.nullcontext(),  # closed (flushed) after the buses
+        open_buses(link_spec(config), can_log=trace) as buses,
+        telemetry,
+    ):
         # the telemetry thread reads the flight recorder: it may fall ring_capacity behind
         capacity = FLIGHT_RECORDER_CYCLES
         if config.telemetry.enabled:
@@ -198,6 +217,9 @@ def _run(
         ]
     notifier.close()
     summary["telemetry"] = telemetry.stats()  # after the with: final counts, session closed
+    if trace is not None:
+        summary["can_log"] = trace.summary()
+        log(f"can log: {trace.frames} frames to {trace.path}, {trace.dropped} dropped")
     if out_dir is not None:
         out_dir.mkdir(parents=True, exist_ok=True)
         (out_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
