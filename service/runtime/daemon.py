@@ -78,7 +78,10 @@ class Daemon:
         ring: bool = False,
         model: RobotModel | None = None,
         log: Callable[[str], None] | None = None,
+        link: DriveLink | None = None,
     ) -> None:
+        """``link``: a drive link built by the caller (``safehrc replay``'s, which plays a
+        recorded trace back) instead of the CANopen link over ``buses``."""
         built = time.perf_counter()
         self.config = config
         self.clock = clock
@@ -93,7 +96,7 @@ class Daemon:
                 f"{self.model.dof} joints (the robot model's degrees of freedom)",
                 f"{n} joints",
             )
-        self.link = DriveLink(link_spec(config), buses)
+        self.link = link if link is not None else DriveLink(link_spec(config), buses)
         self._independent_sync = config.loop.clock == "realtime" and config.loop.sync == "periodic"
         self.supervisor = Supervisor(config, watched=watched_files(config))
         self.stats = LoopStats()
