@@ -55,7 +55,9 @@ def check_log_path(path: str | Path, option: str = "--can-log") -> Path:
     suffix = path.suffix.lower()
     if suffix not in SUFFIXES:
         formats = ", ".join(SUFFIXES)
-        raise ConfigError(str(path), option, f"a trace file ending in {formats}", suffix or path.name)
+        raise ConfigError(
+            str(path), option, f"a trace file ending in {formats}", suffix or path.name
+        )
     if suffix == ".mf4" and importlib.util.find_spec("asammdf") is None:
         raise ConfigError(
             str(path), option, "asammdf installed for .mf4 (pip install asammdf) or another suffix"
@@ -75,8 +77,9 @@ class CanLog:
         try:
             self._writer = can.Logger(str(self.path))
         except (OSError, ValueError, ImportError) as exc:
-            raise ConfigError(str(self.path), "--can-log", "a trace file that can be written",
-                              str(exc)) from None  # fmt: skip
+            raise ConfigError(
+                str(self.path), "--can-log", "a trace file that can be written", str(exc)
+            ) from None
         self.period_s = period_s
         self.capacity = capacity
         self.lossless = period_s is not None
@@ -217,13 +220,23 @@ class LoggingBus(can.BusABC):
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
         return self.recv(timeout), True  # not reached: recv is overridden
 
-    def _send_periodic_internal(self, msgs: Any, period: float, duration: float | None = None,
-                                autostart: bool = True, modifier_callback: Any = None) -> Any:  # fmt: skip
+    def _send_periodic_internal(
+        self,
+        msgs: Any,
+        period: float,
+        duration: float | None = None,
+        autostart: bool = True,
+        modifier_callback: Any = None,
+    ) -> Any:
         self._periodic = True
         return self.bus.send_periodic(
-            msgs, period, duration, store_task=False, autostart=autostart,
+            msgs,
+            period,
+            duration,
+            store_task=False,
+            autostart=autostart,
             modifier_callback=modifier_callback,
-        )  # fmt: skip
+        )
 
     def set_filters(self, filters: Any = None) -> None:
         self.bus.set_filters(filters)

@@ -209,9 +209,15 @@ def _can_log_path(args: argparse.Namespace) -> Path | None:
 
 
 def _cmd_trace(args: argparse.Namespace) -> int:
+    import os
+
     from safehrc.evaluation.replay import print_trace
 
-    print_trace(Path(args.trace), _config(args.config), limit=args.limit)
+    try:
+        print_trace(Path(args.trace), _config(args.config), limit=args.limit)
+        sys.stdout.flush()
+    except BrokenPipeError:  # `safehrc trace F | head`: the reader has all it wanted
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
     return EXIT_OK
 
 

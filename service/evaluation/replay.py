@@ -154,12 +154,13 @@ def _metrics(
 
 
 def print_trace(
-    trace_file: Path, config: DaemonConfig, *, limit: int | None = None, out: TextIO = sys.stdout
+    trace_file: Path, config: DaemonConfig, *, limit: int | None = None, out: TextIO | None = None
 ) -> int:
     """Print every frame of a trace in CANopen terms (``drivers.trace_decode``); returns the
     number of frames printed. Columns: time [s], channel, direction, COB-ID, DLC, data, meaning."""
     messages = read_trace(trace_file)
     decoder = FrameDecoder(link_spec(config))
+    out = sys.stdout if out is None else out
     printed = 0
     for msg in messages:
         if limit is not None and printed >= limit:
