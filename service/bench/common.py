@@ -13,7 +13,7 @@ import platform
 import subprocess
 import sys
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -243,11 +243,13 @@ def two_process_run(
     log: Callable[[str], None],
     *,
     scenario: Path | None = None,
+    daemon_args: Sequence[str] = (),
 ) -> dict[str, Any]:
     """``safehrc plant`` + ``safehrc run`` in a private netns over udp_multicast.
 
-    ``scenario`` None: the workload that fits the robot (``bench_workload``). Returns the
-    daemon's summary; the plant's ground truth is left in ``workdir/truth.npz``.
+    ``scenario`` None: the workload that fits the robot (``bench_workload``). ``daemon_args``:
+    more options of ``safehrc run`` (e.g. ``--can-log FILE``). Returns the daemon's summary;
+    the plant's ground truth is left in ``workdir/truth.npz``.
     """
     if scenario is None:
         config, scenario = bench_workload(config, workdir)
@@ -291,6 +293,7 @@ def two_process_run(
                     str(seconds),
                     "--out",
                     str(workdir),
+                    *daemon_args,
                 ],
                 capture_output=True,
                 text=True,
