@@ -46,6 +46,10 @@ QUEUE_FRAMES = 1 << 16
 _ORDER_STEP_S = 1e-6
 """Lockstep: the time step between two frames of one cycle [s] (keeps their bus order)."""
 _WRITER_WAKE_S = 0.01
+_WRITER_BATCH = 16
+"""Frames the writer converts and writes before it lets the GIL go (``time.sleep(0)``): a
+thread that waits for the GIL gets it only after the 5 ms switch interval otherwise, and the
+realtime cycle would wait that long."""
 
 
 def check_log_path(path: str | Path, option: str = "--can-log") -> Path:
@@ -140,9 +144,15 @@ class CanLog:
         self._in_cycle += 1
         return stamp
 
-    def _drain(self) -> None:
+    def _drain(self, batch: int | None = None) -> None:
+        """Write queued frames: all of them, or in batches of ``batch`` with the GIL let go
+        between two."""
         queue, writer = self._queue, self._writer
+        done = 0
         while queue:
+            done += 1
+            if batch is not None and done % batch == 0:
+                time.sleep(0)
             (stamp, cob, ext, rtr, err, fd, brs, dlc, data, is_rx, channel) = queue.popleft()
             writer.on_message_received(
                 can.Message(
@@ -164,7 +174,7 @@ class CanLog:
 
     def _drain_forever(self) -> None:
         while not self._stop:
-            self._drain()
+            self._drain(None if self.lossless else _WRITER_BATCH)  # lockstep: no deadline
             time.sleep(_WRITER_WAKE_S)
 
     def close(self) -> None:
