@@ -11,26 +11,48 @@ does not log the echo again: a frame sent by the logging side appears once — e
 produced by the kernel's broadcast manager (``send_periodic``), which never passes ``send``
 and is logged from its echo as sent.
 
-Two policies, one queue: the cycle only appends a small tuple (the frame's fields, its data
-copied: the link rewrites its RPDO buffers every cycle); a writer thread turns them into
-``can.Message`` and writes them.
+Two policies, each keeping the cycle's share small.
 
 * ``period_s`` given (lockstep, ``safehrc sim``): complete — a full queue makes the cycle wait
   for the writer (lockstep has no deadline) — and deterministic: timestamps are the simulated
   time, the SYNC that opens cycle k at (k − 1) T [s] (the daemon's ``t``), every later frame
   of the cycle 1 µs after the one before (their order on the bus), frames before the first
-  SYNC (the setup) at 0. The same run gives the same trace.
-* ``period_s`` None (realtime: ``safehrc run``, ``safehrc plant``): never blocks — a full queue
-  drops the frame and counts it (``dropped``); timestamps are the receive stamps of the bus
+  SYNC (the setup) at 0. The same run gives the same trace. The cycle only appends a small
+  tuple (the frame's fields, its data copied: the link rewrites its RPDO buffers every cycle)
+  to a queue; a writer thread turns them into ``can.Message`` and writes them.
+* ``period_s`` None (realtime: ``safehrc run``, ``safehrc plant``): never blocks, never waits
+  for the GIL of a writer. The cycle packs each frame into a fixed-size record of a
+  single-producer single-consumer ring in shared memory (``struct.pack_into``: no lock, no
+  syscall); a writer *process* (``multiprocessing`` "spawn", lowest CPU priority) polls the
+  ring, turns the records into ``can.Message`` and writes them with python-can's writer. A
+  full ring drops the frame and counts it (``dropped``); a writer that fails or dies is
+  reported at ``close()`` (``summary()["writer_error"]``) and never stalls the cycle (the
+  ring fills, frames are dropped and counted). Timestamps are the receive stamps of the bus
   (kernel time on SocketCAN) and the wall clock at ``send``.
+
+Ring layout (``_Ring``): a header of u64 words — ``head`` (records written, stored by the
+producer after the record), ``tail`` (records handed to the file's writer, stored by the
+consumer after it copied the record out), the writer's state, the channel count — the channel
+names (index → name, registered by ``LoggingBus`` before its first frame), the writer's error
+text, then ``capacity`` records (``_RECORD``). The counters are aligned native u64 stores (one
+machine store each, never torn). While running, the consumer reads records only up to the
+head it saw one poll earlier, so a record it reads was complete a poll ago even on a CPU that
+makes stores visible out of order; at the stop (set through a semaphore, a full barrier) it
+reads up to the final head.
 """
 
 from __future__ import annotations
 
+import contextlib
 import importlib.util
+import multiprocessing
+import os
+import signal
+import struct
 import threading
 import time
 from collections import deque
+from multiprocessing.shared_memory import SharedMemory
 from pathlib import Path
 from typing import Any
 
@@ -42,14 +64,19 @@ from safehrc.errors import ConfigError
 SUFFIXES = {".asc": "Vector ASC", ".blf": "Vector BLF", ".log": "candump -L", ".mf4": "ASAM MDF4"}
 """Trace formats by file suffix (python-can's writers)."""
 QUEUE_FRAMES = 1 << 16
-"""Frames the queue holds between the cycle and the writer thread (≈ 9 s of a 3-drive bus)."""
+"""Frames the queue (lockstep) or the ring (realtime) holds between the cycle and the writer
+(≈ 9 s of a 3-drive bus)."""
+MAX_CHANNELS = 16
+"""Channels one realtime trace can name (the ring's channel table)."""
+WRITER_JOIN_S = 30.0
+"""How long ``close()`` waits for the writer process to write what the ring holds [s]."""
+WRITER_NICE = 19
+"""The writer process's niceness (SCHED_OTHER): it writes in the time the cycle leaves."""
 _ORDER_STEP_S = 1e-6
 """Lockstep: the time step between two frames of one cycle [s] (keeps their bus order)."""
 _WRITER_WAKE_S = 0.01
-_WRITER_BATCH = 16
-"""Frames the writer converts and writes before it lets the GIL go (``time.sleep(0)``): a
-thread that waits for the GIL gets it only after the 5 ms switch interval otherwise, and the
-realtime cycle would wait that long."""
+_WRITER_POLL_S = 0.005
+"""Realtime: how often the writer process looks at the ring [s]."""
 
 
 def check_log_path(path: str | Path, option: str = "--can-log") -> Path:
@@ -71,19 +98,166 @@ def check_log_path(path: str | Path, option: str = "--can-log") -> Path:
     return path
 
 
+_RECORD = struct.Struct("<dIBBBB64s")
+"""One ring record: timestamp [s] f8, arbitration id u4, flags u1 (``_FLAG_*``), dlc u1,
+channel index u1, data length [bytes] u1, data (64 bytes, zero-padded)."""
+_FLAG_EXTENDED, _FLAG_REMOTE, _FLAG_ERROR, _FLAG_FD, _FLAG_BRS, _FLAG_RX = (
+    1 << i for i in range(6)
+)
+_HEAD, _TAIL, _STATE, _CHANNEL_COUNT = range(4)
+"""Header words (u64) of the ring."""
+_HEADER_WORDS = 8
+_CHANNEL_BYTES = 64
+_ERROR_BYTES = 512
+_STARTING, _WRITING, _FINISHED, _FAILED = range(4)
+"""Writer process states (header word ``_STATE``)."""
+
+
+class _Ring:
+    """The shared-memory ring's views (module docstring: layout). Producer and consumer each
+    map the same block; ``release()`` before the block is closed."""
+
+    def __init__(self, shm: SharedMemory, capacity: int) -> None:
+        buf = shm.buf
+        assert buf is not None  # an open block
+        self.capacity = capacity
+        self.buf = buf
+        self.words = buf[: 8 * _HEADER_WORDS].cast("Q")
+        self._names_at = 8 * _HEADER_WORDS
+        self._error_at = self._names_at + MAX_CHANNELS * _CHANNEL_BYTES
+        self.records_at = self._error_at + _ERROR_BYTES
+
+    @staticmethod
+    def size(capacity: int) -> int:
+        """Bytes of the shared block for ``capacity`` records."""
+        head = 8 * _HEADER_WORDS + MAX_CHANNELS * _CHANNEL_BYTES + _ERROR_BYTES
+        return head + capacity * _RECORD.size
+
+    def set_channel(self, index: int, name: bytes) -> None:
+        """Producer: name channel ``index`` (before any record that uses it)."""
+        at = self._names_at + index * _CHANNEL_BYTES
+        self.buf[at : at + _CHANNEL_BYTES] = name.ljust(_CHANNEL_BYTES, b"\0")
+        self.words[_CHANNEL_COUNT] = index + 1
+
+    def channels(self) -> list[str]:
+        """Consumer: the channel names registered so far, by index."""
+        names = []
+        for index in range(self.words[_CHANNEL_COUNT]):
+            at = self._names_at + index * _CHANNEL_BYTES
+            names.append(bytes(self.buf[at : at + _CHANNEL_BYTES]).rstrip(b"\0").decode())
+        return names
+
+    def fail(self, error: str) -> None:
+        """Consumer: record why the writer stopped (read by ``CanLog.close``)."""
+        text = error.encode(errors="replace")[: _ERROR_BYTES - 1]
+        self.buf[self._error_at : self._error_at + _ERROR_BYTES] = text.ljust(_ERROR_BYTES, b"\0")
+        self.words[_STATE] = _FAILED
+
+    def error(self) -> str:
+        raw = bytes(self.buf[self._error_at : self._error_at + _ERROR_BYTES])
+        return raw.rstrip(b"\0").decode(errors="replace")
+
+    def release(self) -> None:
+        self.words.release()
+
+
+def _lower_priority(pid: int = 0) -> None:
+    """Run ``pid`` (0: this process) under SCHED_OTHER at the lowest priority, where the OS
+    allows it: a writer that only takes the time the realtime cycle leaves."""
+    with contextlib.suppress(OSError, AttributeError):
+        os.sched_setscheduler(pid, os.SCHED_OTHER, os.sched_param(0))
+    with contextlib.suppress(OSError):
+        os.setpriority(os.PRIO_PROCESS, pid, WRITER_NICE)
+
+
+def _write_ring(
+    shm_name: str, path: str, capacity: int, stop: Any, start_delay_s: float = 0.0
+) -> None:
+    """The writer process (realtime): write every record of the ring to ``path`` with
+    python-can's writer until ``stop`` is set, then what is left, then close the file.
+
+    The daemon's stop signals (SIGINT from a terminal, SIGTERM to the service's group) are
+    ignored: the parent stops this process through ``stop`` once its buses are shut, so the
+    last frames are written; if the parent dies, what the ring holds is written and the
+    process ends. ``start_delay_s`` (tests): wait that long, or until ``stop``, before writing.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    _lower_priority()
+    parent = os.getppid()
+    shm = SharedMemory(name=shm_name)
+    ring = _Ring(shm, capacity)
+    try:
+        _write_records(ring, path, stop, parent, start_delay_s)
+    except BaseException as exc:  # reported to the parent, which logs it
+        ring.fail(f"trace writer: {type(exc).__name__}: {exc}")
+    finally:
+        ring.release()
+        shm.close()
+
+
+def _write_records(ring: _Ring, path: str, stop: Any, parent: int, start_delay_s: float) -> None:
+    if start_delay_s > 0:
+        stop.wait(start_delay_s)
+    writer = can.Logger(path)
+    words, buf, capacity, base = ring.words, ring.buf, ring.capacity, ring.records_at
+    ring.words[_STATE] = _WRITING
+    names: list[str] = []
+    tail = words[_TAIL]
+    seen = tail  # the head at the previous poll: records below it are complete
+    try:
+        while True:
+            stopping = stop.is_set() or os.getppid() != parent
+            head = words[_HEAD]
+            end = head if stopping else seen
+            while tail < end:
+                stamp, cob, flags, dlc, index, length, data = _RECORD.unpack_from(
+                    buf, base + (tail % capacity) * _RECORD.size
+                )
+                if index >= len(names):
+                    names = ring.channels()
+                writer.on_message_received(
+                    can.Message(
+                        timestamp=stamp,
+                        arbitration_id=cob,
+                        is_extended_id=bool(flags & _FLAG_EXTENDED),
+                        is_remote_frame=bool(flags & _FLAG_REMOTE),
+                        is_error_frame=bool(flags & _FLAG_ERROR),
+                        is_fd=bool(flags & _FLAG_FD),
+                        bitrate_switch=bool(flags & _FLAG_BRS),
+                        dlc=dlc,
+                        data=data[:length],
+                        is_rx=bool(flags & _FLAG_RX),
+                        channel=names[index] if index < len(names) else str(index),
+                        check=False,
+                    )
+                )
+                tail += 1
+                words[_TAIL] = tail
+            if stopping:
+                break
+            seen = head
+            time.sleep(_WRITER_POLL_S)
+    finally:
+        writer.stop()
+    words[_STATE] = _FINISHED
+
+
 class CanLog:
-    """One trace file and its writer thread (module docstring). ``close()`` flushes it."""
+    """One trace file and its writer: a thread in lockstep, a process in realtime (module
+    docstring). ``close()`` writes what is left and closes the file."""
 
     def __init__(
-        self, path: str | Path, *, period_s: float | None = None, capacity: int = QUEUE_FRAMES
+        self,
+        path: str | Path,
+        *,
+        period_s: float | None = None,
+        capacity: int = QUEUE_FRAMES,
+        start_delay_s: float = 0.0,
     ) -> None:
+        """``capacity``: frames the queue or ring holds. ``start_delay_s`` (realtime, tests):
+        the writer process starts writing that long after it starts (a ring that fills)."""
         self.path = check_log_path(path)
-        try:
-            self._writer = can.Logger(str(self.path))
-        except (OSError, ValueError, ImportError) as exc:
-            raise ConfigError(
-                str(self.path), "--can-log", "a trace file that can be written", str(exc)
-            ) from None
         self.period_s = period_s
         self.capacity = capacity
         self.lossless = period_s is not None
@@ -91,6 +265,24 @@ class CanLog:
         """Frames handed to the log (written or queued to be)."""
         self.dropped = 0
         """Frames dropped on a full queue (realtime only; lockstep waits instead)."""
+        self.written: int | None = None
+        """Frames the writer wrote, known after ``close()``."""
+        self.writer_error: str | None = None
+        """Why the writer did not write everything (realtime, after ``close()``), or None."""
+        self._channels: dict[str, int] = {}
+        self._closed = False
+        if self.lossless:
+            self._start_thread()
+        else:
+            self._start_process(start_delay_s)
+
+    def _start_thread(self) -> None:
+        try:
+            self._writer = can.Logger(str(self.path))
+        except (OSError, ValueError, ImportError) as exc:
+            raise ConfigError(
+                str(self.path), "--can-log", "a trace file that can be written", str(exc)
+            ) from None
         self._queue: deque[tuple[Any, ...]] = deque()
         self._space = threading.Event()
         self._cycle = 0  # lockstep: cycles opened by a SYNC
@@ -100,20 +292,68 @@ class CanLog:
         self._thread = threading.Thread(target=self._drain_forever, name="can-log", daemon=True)
         self._thread.start()
 
+    def _start_process(self, start_delay_s: float) -> None:
+        """Open (and close) the file here, so that a file that cannot be written is a
+        ConfigError before any bus opens; then the ring and the writer process. As with any
+        "spawn" process, the program's main module must not start work on import
+        (``if __name__ == "__main__"``): the writer process imports it."""
+        try:
+            can.Logger(str(self.path)).stop()
+        except (OSError, ValueError, ImportError) as exc:
+            raise ConfigError(
+                str(self.path), "--can-log", "a trace file that can be written", str(exc)
+            ) from None
+        self._shm = SharedMemory(create=True, size=_Ring.size(self.capacity))
+        self._ring = _Ring(self._shm, self.capacity)
+        self._head = 0
+        context = multiprocessing.get_context("spawn")  # the daemon has threads: no fork
+        self._stop_event = context.Event()
+        self._process = context.Process(
+            target=_write_ring,
+            args=(self._shm.name, str(self.path), self.capacity, self._stop_event, start_delay_s),
+            name="can-log-writer",
+            daemon=True,
+        )
+        try:
+            self._process.start()
+        except BaseException:
+            self._ring.release()
+            self._shm.close()
+            self._shm.unlink()
+            raise
+        assert self._process.pid is not None
+        _lower_priority(self._process.pid)  # at once: it imports python-can at first
+
+    def register(self, channel: str) -> int:
+        """The index of ``channel`` in this trace (new ones registered: call before the
+        channel's first frame, e.g. when its bus opens). ValueError for more than
+        ``MAX_CHANNELS`` channels or a name over 63 bytes (realtime)."""
+        index = self._channels.get(channel)
+        if index is not None:
+            return index
+        index = len(self._channels)
+        if not self.lossless:
+            name = channel.encode()
+            if index >= MAX_CHANNELS or len(name) >= _CHANNEL_BYTES:
+                raise ValueError(
+                    f"trace channel {channel!r}: at most {MAX_CHANNELS} channels of up to "
+                    f"{_CHANNEL_BYTES - 1} bytes"
+                )
+            self._ring.set_channel(index, name)
+        self._channels[channel] = index
+        return index
+
     def record(self, msg: can.Message, is_rx: bool, channel: str) -> None:
         """Queue one frame (called by ``LoggingBus`` in the cycle: no I/O, no clock in
-        lockstep)."""
-        if self.lossless:
-            stamp = self._lockstep_time(msg.arbitration_id == codec.SYNC_COB_ID and not is_rx)
-            queue = self._queue
-            while len(queue) >= self.capacity:
-                self._space.clear()
-                self._space.wait(_WRITER_WAKE_S)
-        else:
-            if len(self._queue) >= self.capacity:
-                self.dropped += 1
-                return
-            stamp = msg.timestamp if is_rx and msg.timestamp else time.time()
+        lockstep; in realtime no lock, no syscall, no wait: a full ring drops and counts)."""
+        if not self.lossless:
+            self._record_shared(msg, is_rx, channel)
+            return
+        stamp = self._lockstep_time(msg.arbitration_id == codec.SYNC_COB_ID and not is_rx)
+        queue = self._queue
+        while len(queue) >= self.capacity:
+            self._space.clear()
+            self._space.wait(_WRITER_WAKE_S)
         self.frames += 1
         self._queue.append(
             (
@@ -131,6 +371,36 @@ class CanLog:
             )
         )
 
+    def _record_shared(self, msg: can.Message, is_rx: bool, channel: str) -> None:
+        """Realtime: one record into the ring, then the head (module docstring)."""
+        head = self._head
+        if self._closed or head - self._ring.words[_TAIL] >= self.capacity:
+            self.dropped += 1
+            return
+        index = self._channels.get(channel)
+        if index is None:
+            index = self.register(channel)
+        data = msg.data
+        _RECORD.pack_into(
+            self._ring.buf,
+            self._ring.records_at + (head % self.capacity) * _RECORD.size,
+            msg.timestamp if is_rx and msg.timestamp else time.time(),
+            msg.arbitration_id,
+            msg.is_extended_id
+            | msg.is_remote_frame << 1
+            | msg.is_error_frame << 2
+            | msg.is_fd << 3
+            | msg.bitrate_switch << 4
+            | is_rx << 5,
+            msg.dlc,
+            index,
+            len(data),
+            data,
+        )
+        self._head = head + 1
+        self._ring.words[_HEAD] = head + 1
+        self.frames += 1
+
     def _lockstep_time(self, own_sync: bool) -> float:
         """Simulated time of the next frame (module docstring)."""
         assert self.period_s is not None
@@ -144,15 +414,10 @@ class CanLog:
         self._in_cycle += 1
         return stamp
 
-    def _drain(self, batch: int | None = None) -> None:
-        """Write queued frames: all of them, or in batches of ``batch`` with the GIL let go
-        between two."""
+    def _drain(self) -> None:
+        """Lockstep: write every queued frame."""
         queue, writer = self._queue, self._writer
-        done = 0
         while queue:
-            done += 1
-            if batch is not None and done % batch == 0:
-                time.sleep(0)
             (stamp, cob, ext, rtr, err, fd, brs, dlc, data, is_rx, channel) = queue.popleft()
             writer.on_message_received(
                 can.Message(
@@ -174,25 +439,57 @@ class CanLog:
 
     def _drain_forever(self) -> None:
         while not self._stop:
-            self._drain(None if self.lossless else _WRITER_BATCH)  # lockstep: no deadline
+            self._drain()  # lockstep: no deadline, the GIL is the writer's while it writes
             time.sleep(_WRITER_WAKE_S)
 
     def close(self) -> None:
-        """Write what is queued and close the file (idempotent)."""
-        if self._stop:
+        """Write what is queued and close the file (idempotent). Realtime: stop the writer
+        process, wait for it to write what the ring holds (``WRITER_JOIN_S``, then it is
+        terminated), note a writer that failed or died in ``writer_error``, free the ring."""
+        if self._closed:
             return
-        self._stop = True
-        self._thread.join()
-        self._drain()
-        self._writer.stop()
+        self._closed = True
+        if self.lossless:
+            self._stop = True
+            self._thread.join()
+            self._drain()
+            self._writer.stop()
+            self.written = self.frames
+            return
+        self._stop_event.set()
+        process = self._process
+        process.join(WRITER_JOIN_S)
+        if process.is_alive():
+            process.terminate()
+            process.join(1.0)
+            self.writer_error = (
+                f"trace writer still writing after {WRITER_JOIN_S:g} s: stopped, "
+                "the trace misses its last frames"
+            )
+        ring = self._ring
+        self.written = ring.words[_TAIL]
+        state = ring.words[_STATE]
+        if state == _FAILED:
+            self.writer_error = ring.error()
+        elif state != _FINISHED and self.writer_error is None:
+            self.writer_error = (
+                f"trace writer process ended early (exit code {process.exitcode}): "
+                f"{self.written} of {self.frames} frames written"
+            )
+        ring.release()
+        self._shm.close()
+        self._shm.unlink()
 
     def summary(self) -> dict[str, Any]:
-        """What went into the trace: file, format, frames written, frames dropped."""
+        """What went into the trace: file, format, frames handed to it, frames dropped on a
+        full queue or ring, frames written (after ``close()``), the writer's error or None."""
         return {
             "file": str(self.path),
             "format": SUFFIXES[self.path.suffix.lower()],
             "frames": self.frames,
             "dropped": self.dropped,
+            "written": self.written,
+            "writer_error": self.writer_error,
         }
 
     def __enter__(self) -> CanLog:
@@ -212,6 +509,7 @@ class LoggingBus(can.BusABC):
         self.log = log
         self.channel_info = f"{bus.channel_info} (logged to {log.path.name})"
         self._logged_channel = channel
+        log.register(channel)
         self._periodic = False  # a kernel-produced SYNC: logged from its echo
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:

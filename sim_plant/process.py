@@ -36,7 +36,7 @@ def run_plant(
     """Serve frames until ``stop`` is set or ``duration_s`` of wall time has passed.
 
     ``can_log``: a trace of the plant's side of every bus (``drivers.can_log``, realtime: a
-    full queue drops and counts, never delays an answer)."""
+    writer process of its own; a full ring drops and counts, never delays an answer)."""
     capacity = scenario.cycles(config.period_s) + 10
     if duration_s is not None:
         capacity = max(capacity, int(duration_s / config.period_s) + 1000)
@@ -54,6 +54,8 @@ def run_plant(
         log(f"plant: {plant.cycle} SYNC periods simulated")
     if trace is not None:
         log(f"plant: can log: {trace.frames} frames to {trace.path}, {trace.dropped} dropped")
+        if trace.writer_error is not None:
+            log(f"plant: can log: {trace.writer_error}")
     if out_dir is not None:
         out_dir.mkdir(parents=True, exist_ok=True)
         arrays: dict[str, Any] = plant.truth.arrays()  # (numpy's stub reads ** as allow_pickle)

@@ -101,8 +101,9 @@ def run_daemon(
 
     ``telemetry`` (``safehrc.telemetry.telemetry_service``; none by default) is attached to
     the daemon, started before the realtime setup and stopped after the shutdown.
-    ``can_log``: a trace of every frame on every bus (``drivers.can_log``), written by a thread
-    off the cycle; frames a full queue dropped are counted in ``summary["can_log"]``."""
+    ``can_log``: a trace of every frame on every bus (``drivers.can_log``), written by a process
+    of its own off the cycle; frames a full ring dropped and the writer's error, if any, are in
+    ``summary["can_log"]``."""
     Latch(latch_file).check()  # before any bus: a latch that cannot be kept is bad input
     latch = Latch(latch_file, background=True)  # no fsync in the cycle's thread
     left = latch.previous()  # before anything moves: what the last run left
@@ -220,6 +221,8 @@ def _run(
     if trace is not None:
         summary["can_log"] = trace.summary()
         log(f"can log: {trace.frames} frames to {trace.path}, {trace.dropped} dropped")
+        if trace.writer_error is not None:
+            log(f"can log: {trace.writer_error}")
     if out_dir is not None:
         out_dir.mkdir(parents=True, exist_ok=True)
         (out_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")

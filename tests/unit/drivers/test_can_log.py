@@ -69,16 +69,54 @@ def test_an_echoed_own_frame_is_logged_once(tmp_path):
     assert len(read) == 1 and not read[0].is_rx and read[0].channel == "vcan0"
 
 
-def test_realtime_log_drops_and_counts_on_a_full_queue_never_blocks(tmp_path):
-    log = CanLog(tmp_path / "full.asc", capacity=4)
-    log._stop = True  # the writer thread ends: nothing drains the queue
-    log._thread.join()
+def test_realtime_frames_reach_the_file_in_order_through_the_writer_process(tmp_path):
+    path = tmp_path / "realtime.log"
+    log = CanLog(path)
+    sent = _frames(300)
+    for i, msg in enumerate(sent):
+        msg.timestamp = 1000.0 + i * 1e-3  # a receive stamp: kept for received frames
+        log.record(msg, i % 2 == 0, ("can0", "can1")[i % 3 == 0])
+    log.close()
+    read = list(can.CanutilsLogReader(str(path)))
+    assert [m.arbitration_id for m in read] == [m.arbitration_id for m in sent]
+    assert [bytes(m.data) for m in read] == [bytes(m.data) for m in sent]
+    assert [m.is_rx for m in read] == [i % 2 == 0 for i in range(300)]
+    assert [m.channel for m in read] == [("can0", "can1")[i % 3 == 0] for i in range(300)]
+    assert read[0].timestamp == pytest.approx(1000.0)  # received: the bus's stamp
+    summary = log.summary()
+    assert (summary["frames"], summary["dropped"], summary["written"]) == (300, 0, 300)
+    assert summary["writer_error"] is None
+
+
+def test_realtime_log_drops_and_counts_on_a_full_ring_never_blocks(tmp_path):
+    log = CanLog(tmp_path / "full.asc", capacity=4, start_delay_s=60.0)  # nothing drains yet
     for msg in _frames(10):
         log.record(msg, True, "can0")
     assert (log.frames, log.dropped) == (4, 6)
-    log._stop = False
-    log.close()
+    log.close()  # stops the delay: the writer writes what the ring holds
+    assert log.written == 4 and log.writer_error is None
     assert len(list(can.ASCReader(str(tmp_path / "full.asc")))) == 4
+
+
+def test_realtime_close_is_idempotent_and_a_dead_writer_is_reported(tmp_path):
+    log = CanLog(tmp_path / "dead.blf", capacity=8, start_delay_s=60.0)
+    log._process.kill()
+    log._process.join()
+    for msg in _frames(20):  # the ring fills: dropped and counted, the caller never waits
+        log.record(msg, False, "can0")
+    assert (log.frames, log.dropped) == (8, 12)
+    log.close()
+    log.close()
+    log.record(_frames(1)[0], False, "can0")  # after close: counted as dropped, no fault
+    summary = log.summary()
+    assert summary["written"] == 0 and summary["dropped"] == 13
+    assert "ended early" in summary["writer_error"]
+
+
+def test_an_unwritable_realtime_trace_is_a_config_error_before_any_writer(tmp_path):
+    (tmp_path / "folder.asc").mkdir()
+    with pytest.raises(ConfigError, match=r"folder\.asc"):
+        CanLog(tmp_path / "folder.asc")
 
 
 def test_the_cycle_may_rewrite_a_sent_buffer_the_trace_keeps_what_was_sent(tmp_path):
