@@ -197,6 +197,10 @@ def _write_ring(
 
 
 def _write_records(ring: _Ring, path: str, stop: Any, parent: int, start_delay_s: float) -> None:
+    """The writer's loop: every ``_WRITER_POLL_S`` the records up to the previous poll's head
+    (module docstring), each as a ``can.Message`` to the file's writer, ``tail`` advanced per
+    record so the producer gets the slot back at once; at the stop or the parent's death, the
+    rest up to the final head."""
     if start_delay_s > 0:
         stop.wait(start_delay_s)
     writer = can.Logger(path)
