@@ -70,8 +70,10 @@ MAX_CHANNELS = 16
 """Channels one realtime trace can name (the ring's channel table)."""
 WRITER_JOIN_S = 30.0
 """How long ``close()`` waits for the writer process to write what the ring holds [s]."""
-WRITER_NICE = 19
-"""The writer process's niceness (SCHED_OTHER): it writes in the time the cycle leaves."""
+WRITER_NICE = 10
+"""The writer process's niceness (SCHED_OTHER), taken once it has started: it writes in the
+time the cycle leaves (a SCHED_FIFO cycle preempts it whatever its niceness), and a machine
+busy with other work still gives it enough to start and to drain the ring at close."""
 _ORDER_STEP_S = 1e-6
 """Lockstep: the time step between two frames of one cycle [s] (keeps their bus order)."""
 _WRITER_WAKE_S = 0.01
@@ -161,13 +163,15 @@ class _Ring:
         self.words.release()
 
 
-def _lower_priority(pid: int = 0) -> None:
-    """Run ``pid`` (0: this process) under SCHED_OTHER at the lowest priority, where the OS
-    allows it: a writer that only takes the time the realtime cycle leaves."""
+def _lower_priority(pid: int = 0, *, nice: bool = True) -> None:
+    """Run ``pid`` (0: this process) under SCHED_OTHER, where the OS allows it (a process
+    spawned by a SCHED_FIFO thread inherits its policy), and with ``nice`` at
+    ``WRITER_NICE``: a writer that takes the time the realtime cycle leaves."""
     with contextlib.suppress(OSError, AttributeError):
         os.sched_setscheduler(pid, os.SCHED_OTHER, os.sched_param(0))
-    with contextlib.suppress(OSError):
-        os.setpriority(os.PRIO_PROCESS, pid, WRITER_NICE)
+    if nice:
+        with contextlib.suppress(OSError):
+            os.setpriority(os.PRIO_PROCESS, pid, WRITER_NICE)
 
 
 def _write_ring(
@@ -326,7 +330,8 @@ class CanLog:
             self._shm.unlink()
             raise
         assert self._process.pid is not None
-        _lower_priority(self._process.pid)  # at once: it imports python-can at first
+        # at once out of an inherited SCHED_FIFO; its niceness it takes itself once started
+        _lower_priority(self._process.pid, nice=False)
 
     def register(self, channel: str) -> int:
         """The index of ``channel`` in this trace (new ones registered: call before the
