@@ -24,6 +24,7 @@ from typing import Any
 
 from safehrc.config import PROJECT_ROOT, DaemonConfig, load_config
 from safehrc.errors import ConfigError, SafehrcError
+from safehrc.evaluation.cluster import cluster_option
 
 EXIT_OK, EXIT_FAULT, EXIT_USAGE, EXIT_SETUP = 0, 1, 2, 3
 DEFAULT_CONFIG = "config/planar3.yaml"
@@ -145,6 +146,14 @@ def _build_parser() -> argparse.ArgumentParser:
         "drives.torque_sensor)",
     )
     p.add_argument("--model", default=None, help="cdi: the model file (default cdi.model)")
+    p.add_argument("--jobs", type=int, default=None, help="cdi: worker processes (default ≤ 2)")
+    p.add_argument(
+        "--cluster",
+        type=cluster_option,
+        default=None,
+        help="cdi: local (a Dask LocalCluster of --jobs workers; the default when Dask is "
+        "installed, else a process pool) or tcp://HOST:PORT (a running Dask scheduler)",
+    )
     p.set_defaults(handler=_cmd_bench)
 
     from safehrc.evaluation import (
@@ -365,7 +374,12 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         run = getattr(bench_module, f"bench_{args.name}")
         if args.name == "cdi" and (args.signal or args.model):
             config = bench_module.with_signal(config, args.signal, args.model)
-        figures = run(config, seconds=args.seconds, log=log, out_dir=out_dir)
+        extra: dict[str, Any] = {}
+        if args.name == "cdi":
+            if args.jobs is not None and args.jobs < 1:
+                raise ConfigError("<command line>", "--jobs", "at least 1", args.jobs)
+            extra = {"jobs": args.jobs, "cluster": args.cluster}
+        figures = run(config, seconds=args.seconds, log=log, out_dir=out_dir, **extra)
     elif args.name == "soak":
         from safehrc.bench.soak import bench_soak
 

@@ -61,6 +61,7 @@ from safehrc.evaluation.cdi_delays import (
     threshold_gate,
 )
 from safehrc.evaluation.cdi_metrics import cdi_metrics
+from safehrc.evaluation.cluster import Progress, map_runs, resolve_where
 from safehrc.evaluation.signals import align
 from safehrc.runtime.flight_recorder import CDI_INPUTS
 
@@ -218,8 +219,9 @@ def free_motion_scenarios(config: DaemonConfig, seed: int, minutes: float) -> li
     return [*runs, fast]
 
 
-def _record_job(job: tuple[DaemonConfig, Any]) -> dict[str, Any]:
-    return run_record(*job)
+def _record_job(job: tuple[str, DaemonConfig, Any]) -> dict[str, Any]:
+    """One recorded run (a worker's unit of work): (set name, config, scenario)."""
+    return run_record(job[1], job[2])
 
 
 def bench_cdi(
@@ -229,11 +231,12 @@ def bench_cdi(
     log: Callable[[str], None] = print,
     out_dir: Path | None = None,
     jobs: int | None = None,
+    cluster: str | None = None,
 ) -> dict[str, Any]:
     """Run the held-out evaluation; ``seconds`` is the simulated time of held-out interaction
-    runs (default 24 min ≈ 480 events); tuning and free-motion runs scale with it."""
-    from concurrent.futures import ProcessPoolExecutor
-
+    runs (default 24 min ≈ 480 events); tuning and free-motion runs scale with it. The runs
+    of all sets go through ``evaluation.cluster.map_runs`` at once: ``jobs`` worker processes
+    (default up to 2), ``cluster`` as ``--cluster`` (None: ``resolve_where``)."""
     from safehrc.bench.cdi_compute import bench_cdi_compute
     from safehrc.evaluation.cdi_streams import eval_scenarios
 
@@ -250,16 +253,24 @@ def bench_cdi(
         "free_motion": free_motion_scenarios(cfg, seed=30_000, minutes=max(2.0, minutes / 3)),
     }
     workers = jobs or min(2, os.cpu_count() or 1)
-    records: dict[str, list[dict[str, Any]]] = {}
-    with ProcessPoolExecutor(max_workers=workers) as pool:
-        for name, scenarios in sets.items():
-            records[name] = []
-            for i, record in enumerate(pool.map(_record_job, [(cfg, s) for s in scenarios])):
-                records[name].append(record)
-                log(
-                    f"{name} {i + 1}/{len(scenarios)}: {record['name']}, "
-                    f"{len(record['events'])} events"
-                )
+    tasks = [(name, cfg, s) for name, scenarios in sets.items() for s in scenarios]
+
+    def done(_index: int, record: dict[str, Any], progress: Progress) -> None:
+        log(f"{record['name']}: {len(record['events'])} events; {progress.line()}")
+
+    recorded = map_runs(
+        _record_job,
+        tasks,
+        where=resolve_where(cluster, workers),
+        jobs=workers,
+        simulated_s=lambda task: task[2].duration_s,
+        on_result=done,
+        config=cfg,
+        label="bench-cdi",
+    )
+    records: dict[str, list[dict[str, Any]]] = {name: [] for name in sets}
+    for (name, _cfg, _scenario), record in zip(tasks, recorded, strict=True):
+        records[name].append(record)
     held_out, free = records["held_out"], records["free_motion"]
     tuning = records["tuning"] + records["tuning_free"]
     baseline, tuned_accuracy = tune_baseline(tuning, period)

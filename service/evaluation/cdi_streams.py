@@ -16,9 +16,10 @@ Beyond the contract's arrays, ``run`` (int32) holds each window's run index; ``m
 lists that run's plan and its truth events (group id = run · 100000 + index in that list; free
 stretches 50000 + k).
 
-Same arguments ⇒ identical arrays (every step is deterministic; ``--jobs`` only changes who
-computes which run). ``eval_scenarios(config, seed, minutes)`` gives held-out scenarios for
-``safehrc bench cdi`` (another seed stream than any training run).
+Same arguments ⇒ identical arrays (every step is deterministic; ``--jobs`` and ``--cluster``
+only change who computes which run, on which machine: ``evaluation.cluster``).
+``eval_scenarios(config, seed, minutes)`` gives held-out scenarios for ``safehrc bench cdi``
+(another seed stream than any training run).
 """
 
 from __future__ import annotations
@@ -58,6 +59,7 @@ from safehrc.diagnosis.training.windows import (
     split_groups,
     window_counts,
 )
+from safehrc.evaluation.cluster import Progress, cluster_option, map_runs, resolve_where
 from safehrc.runtime.flight_recorder import CDI_INPUTS
 
 if TYPE_CHECKING:
@@ -86,7 +88,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=CORNER_RUNS,
         help=f"extra fast runs at the plant-variation box's corners (default {CORNER_RUNS})",
     )
-    parser.add_argument("--jobs", type=int, default=1, help="worker processes (default 1)")
+    parser.add_argument(
+        "--jobs", type=int, default=1, help="worker processes on this machine (default 1)"
+    )
+    parser.add_argument(
+        "--cluster",
+        type=cluster_option,
+        default=None,
+        help="local (a Dask LocalCluster of --jobs workers; the default when Dask is "
+        "installed, else a process pool) or tcp://HOST:PORT (a running Dask scheduler)",
+    )
     parser.add_argument(
         "--small",
         action="store_true",
@@ -120,6 +131,7 @@ def main(config: DaemonConfig, args: argparse.Namespace) -> int:
     for key, ok, expected, got in checks:
         if not ok:
             raise ConfigError("<command line>", key, expected, got)
+    where = resolve_where(getattr(args, "cluster", None), args.jobs)
     log = (lambda _m: None) if args.quiet else (lambda m: print(m, file=sys.stderr, flush=True))
     created_by = "safehrc " + " ".join(sys.argv[1:]) if sys.argv else "safehrc train dataset"
     dataset = build_dataset(
@@ -132,6 +144,7 @@ def main(config: DaemonConfig, args: argparse.Namespace) -> int:
         free_stride_ms=args.free_stride_ms,
         corner_runs=corner_runs,
         jobs=args.jobs,
+        where=where,
         log=log,
         created_by=created_by,
     )
@@ -156,29 +169,28 @@ def build_dataset(
     free_stride_ms: int = 20,
     corner_runs: int = 0,
     jobs: int = 1,
+    where: str | None = None,
     log: Any = None,
     created_by: str = "",
 ) -> dict[str, np.ndarray]:
-    """The data set's arrays (module docstring; CDI contract), ``meta`` included."""
+    """The data set's arrays (module docstring; CDI contract), ``meta`` included; the runs go
+    ``where`` (``evaluation.cluster.map_runs``; None: ``resolve_where`` of ``jobs``)."""
     wall0 = time.perf_counter()
     source = config.source or ""
     config_sha256 = _sha256(source)  # now: the file the runs use (it may change meanwhile)
     plans = plan_runs(config, seed, runs, run_s, rate_per_min, collision_share, TRAIN_STREAM)
     plans += corner_plans(config, seed, corner_runs, run_s, rate_per_min, collision_share, runs)
-    jobs = max(1, min(jobs, len(plans)))
     tasks = [(config, plan, seed, free_stride_ms) for plan in plans]
-    parts: list[dict[str, Any]] = []
-    if jobs == 1:
-        for task in tasks:
-            parts.append(_run_and_cut(task))
-            _progress(log, parts[-1], len(plans), wall0)
-    else:
-        import multiprocessing
-
-        with multiprocessing.get_context("spawn").Pool(jobs) as pool:
-            for part in pool.imap(_run_and_cut, tasks):
-                parts.append(part)
-                _progress(log, part, len(plans), wall0)
+    parts = map_runs(
+        _run_and_cut,
+        tasks,
+        where=where or resolve_where(None, jobs),
+        jobs=jobs,
+        simulated_s=lambda task: task[1].duration_s,
+        on_result=lambda _i, part, progress: _progress(log, part, progress),
+        config=config,
+        label="dataset",
+    )
     arrays = concatenate(parts, config.dof)
     arrays["split"] = split_groups(arrays["label"], arrays["group"], seed)
     counts = window_counts(arrays)
@@ -213,16 +225,16 @@ def build_dataset(
     return arrays
 
 
-def _progress(log: Any, part: dict[str, Any], total: int, wall0: float) -> None:
+def _progress(log: Any, part: dict[str, Any], progress: Progress) -> None:
     if log is None:
         return
     plan = part["plan"]
     log(
-        f"run {plan['index'] + 1}/{total} ({plan['family']}, {plan['duration_s']:g} s): "
+        f"run {plan['index'] + 1} ({plan['family']}, {plan['duration_s']:g} s): "
         f"{part['counts']} windows, {part['wall_s']:.1f} s "
         f"({plan['duration_s'] / part['wall_s']:.1f}x real time; thread CPU "
         f"{part['cpu_s']:.1f} s, {plan['duration_s'] / max(part['cpu_s'], 1e-9):.1f}x); "
-        f"total {time.perf_counter() - wall0:.0f} s"
+        f"{progress.line()} in {progress.wall_s:.0f} s"
     )
 
 
