@@ -163,6 +163,7 @@ def _map_dask(
     finished: Callable[[int, R, int], None],
 ) -> None:
     try:
+        import dask
         from distributed import Client, LocalCluster, as_completed
     except ImportError:
         raise ConfigError(
@@ -171,14 +172,17 @@ def _map_dask(
     cluster = None
     try:
         if where == LOCAL:
-            cluster = LocalCluster(
-                n_workers=max(1, min(jobs, len(tasks))),
-                threads_per_worker=1,  # a run is one Python thread: one per process
-                processes=True,
-                host="127.0.0.1",
-                dashboard_address=None,
-                memory_limit=0,  # as the pool: a long 7-DoF run is never restarted for size
-            )
+            # the workers' statistical profiler samples the run's thread (GIL) 100 times a
+            # second: off, so a worker computes as fast as a pool process
+            with dask.config.set({"distributed.worker.profile.enabled": False}):
+                cluster = LocalCluster(
+                    n_workers=max(1, min(jobs, len(tasks))),
+                    threads_per_worker=1,  # a run is one Python thread: one per process
+                    processes=True,
+                    host="127.0.0.1",
+                    dashboard_address=None,
+                    memory_limit=0,  # as the pool: a long 7-DoF run is never restarted for size
+                )
             client = Client(cluster)
         else:
             try:

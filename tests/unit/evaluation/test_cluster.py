@@ -144,3 +144,14 @@ def test_the_daemon_does_not_import_dask() -> None:
         "sys.exit(any(m == 'dask' or m.startswith(('dask.', 'distributed')) for m in sys.modules))"
     )
     assert subprocess.run([sys.executable, "-c", code], check=False).returncode == 0
+
+
+def test_bench_cdi_takes_jobs_and_cluster(monkeypatch: pytest.MonkeyPatch) -> None:
+    from safehrc.bench import cdi
+
+    seen: dict[str, Any] = {}
+    monkeypatch.setattr(cdi, "bench_cdi", lambda _config, **kw: seen.update(kw) or {})
+    argv = ["bench", "cdi", "--config", str(CONFIG), "--jobs", "3"]
+    assert cli.main([*argv, "--cluster", "tcp://127.0.0.1:8786"]) == 0
+    assert seen["jobs"] == 3 and seen["cluster"] == "tcp://127.0.0.1:8786"
+    assert cli.main(["bench", "cdi", "--config", str(CONFIG), "--jobs", "0"]) == 2
