@@ -11,23 +11,24 @@ does not log the echo again: a frame sent by the logging side appears once — e
 produced by the kernel's broadcast manager (``send_periodic``), which never passes ``send``
 and is logged from its echo as sent.
 
-Two policies, each keeping the cycle's share small.
+One path for both modes, so that the cycle never waits for the GIL of a writer: the cycle
+packs each frame into a fixed-size record of a single-producer single-consumer ring in shared
+memory (``struct.pack_into``: no lock, no syscall; the data copied, as the link rewrites its
+RPDO buffers every cycle); a writer *process* (``multiprocessing`` "spawn") polls the ring,
+turns the records into ``can.Message`` and writes them with python-can's writer, at the lowest
+CPU priority: it writes in the time the cycle leaves (in lockstep, a ring that fills makes the
+cycle wait for it, and what the ring holds at the end is written at ``close()``). A writer that
+fails or dies is reported at ``close()`` (``summary()["writer_error"]``) and never stalls the
+cycle (frames that find the ring full are then dropped and counted). The two modes differ in
+what a full ring does and where timestamps come from:
 
-* ``period_s`` given (lockstep, ``safehrc sim``): complete — a full queue makes the cycle wait
+* ``period_s`` given (lockstep, ``safehrc sim``): complete — a full ring makes the cycle wait
   for the writer (lockstep has no deadline) — and deterministic: timestamps are the simulated
-  time, the SYNC that opens cycle k at (k − 1) T [s] (the daemon's ``t``), every later frame
-  of the cycle 1 µs after the one before (their order on the bus), frames before the first
-  SYNC (the setup) at 0. The same run gives the same trace. The cycle only appends a small
-  tuple (the frame's fields, its data copied: the link rewrites its RPDO buffers every cycle)
-  to a queue; a writer thread turns them into ``can.Message`` and writes them.
-* ``period_s`` None (realtime: ``safehrc run``, ``safehrc plant``): never blocks, never waits
-  for the GIL of a writer. The cycle packs each frame into a fixed-size record of a
-  single-producer single-consumer ring in shared memory (``struct.pack_into``: no lock, no
-  syscall); a writer *process* (``multiprocessing`` "spawn", lowest CPU priority) polls the
-  ring, turns the records into ``can.Message`` and writes them with python-can's writer. A
-  full ring drops the frame and counts it (``dropped``); a writer that fails or dies is
-  reported at ``close()`` (``summary()["writer_error"]``) and never stalls the cycle (the
-  ring fills, frames are dropped and counted). Timestamps are the receive stamps of the bus
+  time, computed in the cycle: the SYNC that opens cycle k at (k − 1) T [s] (the daemon's
+  ``t``), every later frame of the cycle 1 µs after the one before (their order on the bus),
+  frames before the first SYNC (the setup) at 0. The same run gives the same trace.
+* ``period_s`` None (realtime: ``safehrc run``, ``safehrc plant``): never blocks. A full ring
+  drops the frame and counts it (``dropped``). Timestamps are the receive stamps of the bus
   (kernel time on SocketCAN) and the wall clock at ``send``.
 
 Ring layout (``_Ring``): a header of u64 words — ``head`` (records written, stored by the
@@ -49,9 +50,10 @@ import multiprocessing
 import os
 import signal
 import struct
-import threading
+import sys
 import time
-from collections import deque
+import types
+from collections.abc import Iterator
 from multiprocessing.shared_memory import SharedMemory
 from pathlib import Path
 from typing import Any
@@ -64,19 +66,19 @@ from safehrc.errors import ConfigError
 SUFFIXES = {".asc": "Vector ASC", ".blf": "Vector BLF", ".log": "candump -L", ".mf4": "ASAM MDF4"}
 """Trace formats by file suffix (python-can's writers)."""
 QUEUE_FRAMES = 1 << 16
-"""Frames the queue (lockstep) or the ring (realtime) holds between the cycle and the writer
-(≈ 9 s of a 3-drive bus)."""
+"""Frames the ring holds between the cycle and the writer (≈ 9 s of a 3-drive bus)."""
 MAX_CHANNELS = 16
-"""Channels one realtime trace can name (the ring's channel table)."""
+"""Channels one trace can name (the ring's channel table)."""
 WRITER_JOIN_S = 30.0
 """How long ``close()`` waits for the writer process to write what the ring holds [s]."""
 WRITER_NICE = 19
 """The writer process's niceness (SCHED_OTHER): it writes in the time the cycle leaves."""
 _ORDER_STEP_S = 1e-6
 """Lockstep: the time step between two frames of one cycle [s] (keeps their bus order)."""
-_WRITER_WAKE_S = 0.01
 _WRITER_POLL_S = 0.005
-"""Realtime: how often the writer process looks at the ring [s]."""
+"""How often the writer process looks at the ring [s]."""
+_FULL_WAIT_S = 0.001
+"""Lockstep: how long the cycle sleeps between looks at a full ring's tail [s]."""
 
 
 def check_log_path(path: str | Path, option: str = "--can-log") -> Path:
@@ -101,6 +103,7 @@ def check_log_path(path: str | Path, option: str = "--can-log") -> Path:
 _RECORD = struct.Struct("<dIBBBB64s")
 """One ring record: timestamp [s] f8, arbitration id u4, flags u1 (``_FLAG_*``), dlc u1,
 channel index u1, data length [bytes] u1, data (64 bytes, zero-padded)."""
+_PACK_RECORD = _RECORD.pack_into
 _FLAG_EXTENDED, _FLAG_REMOTE, _FLAG_ERROR, _FLAG_FD, _FLAG_BRS, _FLAG_RX = (
     1 << i for i in range(6)
 )
@@ -170,11 +173,29 @@ def _lower_priority(pid: int = 0) -> None:
         os.setpriority(os.PRIO_PROCESS, pid, WRITER_NICE)
 
 
+@contextlib.contextmanager
+def _bare_main() -> Iterator[None]:
+    """Hide the program's main module while a "spawn" process starts: the writer needs
+    nothing of it (its target lives here), and a spawned process otherwise imports it again
+    — a benchmark's or a test runner's main module makes the writer's start a heavy import,
+    on the CPUs the cycle runs on, and one without a ``__main__`` guard would run."""
+    main = sys.modules["__main__"]
+    sys.modules["__main__"] = types.ModuleType("__main__")
+    try:
+        yield
+    finally:
+        sys.modules["__main__"] = main
+
+
 def _write_ring(
-    shm_name: str, path: str, capacity: int, stop: Any, start_delay_s: float = 0.0
+    shm_name: str,
+    path: str,
+    capacity: int,
+    stop: Any,
+    start_delay_s: float = 0.0,
 ) -> None:
-    """The writer process (realtime): write every record of the ring to ``path`` with
-    python-can's writer until ``stop`` is set, then what is left, then close the file.
+    """The writer process: write every record of the ring to ``path`` with python-can's
+    writer until ``stop`` is set, then what is left, then close the file.
 
     The daemon's stop signals (SIGINT from a terminal, SIGTERM to the service's group) are
     ignored: the parent stops this process through ``stop`` once its buses are shut, so the
@@ -248,8 +269,8 @@ def _write_records(ring: _Ring, path: str, stop: Any, parent: int, start_delay_s
 
 
 class CanLog:
-    """One trace file and its writer: a thread in lockstep, a process in realtime (module
-    docstring). ``close()`` writes what is left and closes the file."""
+    """One trace file, its ring and its writer process (module docstring). ``close()`` writes
+    what is left and closes the file."""
 
     def __init__(
         self,
@@ -259,48 +280,32 @@ class CanLog:
         capacity: int = QUEUE_FRAMES,
         start_delay_s: float = 0.0,
     ) -> None:
-        """``capacity``: frames the queue or ring holds. ``start_delay_s`` (realtime, tests):
-        the writer process starts writing that long after it starts (a ring that fills)."""
+        """``capacity``: frames the ring holds. ``start_delay_s`` (tests): the writer process
+        starts writing that long after it starts (a ring that fills)."""
         self.path = check_log_path(path)
         self.period_s = period_s
         self.capacity = capacity
         self.lossless = period_s is not None
         self.frames = 0
-        """Frames handed to the log (written or queued to be)."""
+        """Frames handed to the log (written or in the ring to be)."""
         self.dropped = 0
-        """Frames dropped on a full queue (realtime only; lockstep waits instead)."""
+        """Frames dropped on a full ring (realtime; lockstep waits instead, and drops only
+        once the writer has failed or died)."""
         self.written: int | None = None
         """Frames the writer wrote, known after ``close()``."""
         self.writer_error: str | None = None
-        """Why the writer did not write everything (realtime, after ``close()``), or None."""
+        """Why the writer did not write everything (after ``close()``), or None."""
         self._channels: dict[str, int] = {}
         self._closed = False
-        if self.lossless:
-            self._start_thread()
-        else:
-            self._start_process(start_delay_s)
-
-    def _start_thread(self) -> None:
-        try:
-            self._writer = can.Logger(str(self.path))
-        except (OSError, ValueError, ImportError) as exc:
-            raise ConfigError(
-                str(self.path), "--can-log", "a trace file that can be written", str(exc)
-            ) from None
-        self._queue: deque[tuple[Any, ...]] = deque()
-        self._space = threading.Event()
         self._cycle = 0  # lockstep: cycles opened by a SYNC
         self._in_cycle = 0  # lockstep: frames since the cycle's first SYNC
         self._after_sync = False
-        self._stop = False
-        self._thread = threading.Thread(target=self._drain_forever, name="can-log", daemon=True)
-        self._thread.start()
+        self._start_process(start_delay_s)
 
     def _start_process(self, start_delay_s: float) -> None:
         """Open (and close) the file here, so that a file that cannot be written is a
-        ConfigError before any bus opens; then the ring and the writer process. As with any
-        "spawn" process, the program's main module must not start work on import
-        (``if __name__ == "__main__"``): the writer process imports it."""
+        ConfigError before any bus opens; then the ring and the writer process (started
+        without the program's main module: ``_bare_main``)."""
         try:
             can.Logger(str(self.path)).stop()
         except (OSError, ValueError, ImportError) as exc:
@@ -309,17 +314,28 @@ class CanLog:
             ) from None
         self._shm = SharedMemory(create=True, size=_Ring.size(self.capacity))
         self._ring = _Ring(self._shm, self.capacity)
+        self._buf, self._words = self._ring.buf, self._ring.words  # the cycle's views
+        self._records_at = self._ring.records_at
+        # Touch every page of the records now: their first touch is then not in the cycle.
+        self._buf[self._records_at :] = bytes(len(self._buf) - self._records_at)
         self._head = 0
         context = multiprocessing.get_context("spawn")  # the daemon has threads: no fork
         self._stop_event = context.Event()
         self._process = context.Process(
             target=_write_ring,
-            args=(self._shm.name, str(self.path), self.capacity, self._stop_event, start_delay_s),
+            args=(
+                self._shm.name,
+                str(self.path),
+                self.capacity,
+                self._stop_event,
+                start_delay_s,
+            ),
             name="can-log-writer",
             daemon=True,
         )
         try:
-            self._process.start()
+            with _bare_main():
+                self._process.start()
         except BaseException:
             self._ring.release()
             self._shm.close()
@@ -331,64 +347,43 @@ class CanLog:
     def register(self, channel: str) -> int:
         """The index of ``channel`` in this trace (new ones registered: call before the
         channel's first frame, e.g. when its bus opens). ValueError for more than
-        ``MAX_CHANNELS`` channels or a name over 63 bytes (realtime)."""
+        ``MAX_CHANNELS`` channels or a name over 63 bytes."""
         index = self._channels.get(channel)
         if index is not None:
             return index
         index = len(self._channels)
-        if not self.lossless:
-            name = channel.encode()
-            if index >= MAX_CHANNELS or len(name) >= _CHANNEL_BYTES:
-                raise ValueError(
-                    f"trace channel {channel!r}: at most {MAX_CHANNELS} channels of up to "
-                    f"{_CHANNEL_BYTES - 1} bytes"
-                )
-            self._ring.set_channel(index, name)
+        name = channel.encode()
+        if index >= MAX_CHANNELS or len(name) >= _CHANNEL_BYTES:
+            raise ValueError(
+                f"trace channel {channel!r}: at most {MAX_CHANNELS} channels of up to "
+                f"{_CHANNEL_BYTES - 1} bytes"
+            )
+        self._ring.set_channel(index, name)
         self._channels[channel] = index
         return index
 
     def record(self, msg: can.Message, is_rx: bool, channel: str) -> None:
-        """Queue one frame (called by ``LoggingBus`` in the cycle: no I/O, no clock in
-        lockstep; in realtime no lock, no syscall, no wait: a full ring drops and counts)."""
-        if not self.lossless:
-            self._record_shared(msg, is_rx, channel)
-            return
-        stamp = self._lockstep_time(msg.arbitration_id == codec.SYNC_COB_ID and not is_rx)
-        queue = self._queue
-        while len(queue) >= self.capacity:
-            self._space.clear()
-            self._space.wait(_WRITER_WAKE_S)
-        self.frames += 1
-        self._queue.append(
-            (
-                stamp,
-                msg.arbitration_id,
-                msg.is_extended_id,
-                msg.is_remote_frame,
-                msg.is_error_frame,
-                msg.is_fd,
-                msg.bitrate_switch,
-                msg.dlc,
-                bytes(msg.data),
-                is_rx,
-                channel,
-            )
-        )
-
-    def _record_shared(self, msg: can.Message, is_rx: bool, channel: str) -> None:
-        """Realtime: one record into the ring, then the head (module docstring)."""
+        """One frame into the ring, then the head (called by ``LoggingBus`` in the cycle: no
+        lock, no syscall, no I/O). Lockstep: the simulated time (no clock), and a full ring
+        waits for the writer; realtime: the bus's or the wall clock's time, and a full ring
+        drops and counts."""
+        if self.lossless:
+            stamp = self._lockstep_time(msg.arbitration_id == codec.SYNC_COB_ID and not is_rx)
+        else:
+            stamp = msg.timestamp if is_rx and msg.timestamp else time.time()
         head = self._head
-        if self._closed or head - self._ring.words[_TAIL] >= self.capacity:
+        words = self._words
+        if self._closed or (head - words[_TAIL] >= self.capacity and not self._wait_for_space()):
             self.dropped += 1
             return
         index = self._channels.get(channel)
         if index is None:
             index = self.register(channel)
         data = msg.data
-        _RECORD.pack_into(
-            self._ring.buf,
-            self._ring.records_at + (head % self.capacity) * _RECORD.size,
-            msg.timestamp if is_rx and msg.timestamp else time.time(),
+        _PACK_RECORD(
+            self._buf,
+            self._records_at + (head % self.capacity) * _RECORD.size,
+            stamp,
             msg.arbitration_id,
             msg.is_extended_id
             | msg.is_remote_frame << 1
@@ -401,9 +396,22 @@ class CanLog:
             len(data),
             data,
         )
-        self._head = head + 1
-        self._ring.words[_HEAD] = head + 1
+        head += 1
+        self._head = head
+        words[_HEAD] = head
         self.frames += 1
+
+    def _wait_for_space(self) -> bool:
+        """A full ring: lockstep waits until the writer frees a slot (True), or until it
+        fails or dies (False: the frame is dropped); realtime never waits (False)."""
+        if not self.lossless:
+            return False
+        words, full = self._ring.words, self._head - self.capacity
+        while words[_TAIL] <= full:
+            if words[_STATE] == _FAILED or not self._process.is_alive():
+                return False
+            time.sleep(_FULL_WAIT_S)
+        return True
 
     def _lockstep_time(self, own_sync: bool) -> float:
         """Simulated time of the next frame (module docstring)."""
@@ -418,48 +426,13 @@ class CanLog:
         self._in_cycle += 1
         return stamp
 
-    def _drain(self) -> None:
-        """Lockstep: write every queued frame."""
-        queue, writer = self._queue, self._writer
-        while queue:
-            (stamp, cob, ext, rtr, err, fd, brs, dlc, data, is_rx, channel) = queue.popleft()
-            writer.on_message_received(
-                can.Message(
-                    timestamp=stamp,
-                    arbitration_id=cob,
-                    is_extended_id=ext,
-                    is_remote_frame=rtr,
-                    is_error_frame=err,
-                    is_fd=fd,
-                    bitrate_switch=brs,
-                    dlc=dlc,
-                    data=data,
-                    is_rx=is_rx,
-                    channel=channel,
-                    check=False,
-                )
-            )
-            self._space.set()
-
-    def _drain_forever(self) -> None:
-        while not self._stop:
-            self._drain()  # lockstep: no deadline, the GIL is the writer's while it writes
-            time.sleep(_WRITER_WAKE_S)
-
     def close(self) -> None:
-        """Write what is queued and close the file (idempotent). Realtime: stop the writer
-        process, wait for it to write what the ring holds (``WRITER_JOIN_S``, then it is
-        terminated), note a writer that failed or died in ``writer_error``, free the ring."""
+        """Stop the writer process, wait for it to write what the ring holds and close the
+        file (``WRITER_JOIN_S``, then it is terminated), note a writer that failed or died in
+        ``writer_error``, free the ring (idempotent)."""
         if self._closed:
             return
         self._closed = True
-        if self.lossless:
-            self._stop = True
-            self._thread.join()
-            self._drain()
-            self._writer.stop()
-            self.written = self.frames
-            return
         self._stop_event.set()
         process = self._process
         process.join(WRITER_JOIN_S)
@@ -486,7 +459,7 @@ class CanLog:
 
     def summary(self) -> dict[str, Any]:
         """What went into the trace: file, format, frames handed to it, frames dropped on a
-        full queue or ring, frames written (after ``close()``), the writer's error or None."""
+        full ring, frames written (after ``close()``), the writer's error or None."""
         return {
             "file": str(self.path),
             "format": SUFFIXES[self.path.suffix.lower()],

@@ -143,3 +143,29 @@ def test_mf4_needs_asammdf(tmp_path):
             check_log_path(tmp_path / "trace.mf4")
     else:
         assert check_log_path(tmp_path / "trace.mf4").suffix == ".mf4"
+
+
+def test_lockstep_log_waits_on_a_full_ring_and_loses_nothing(tmp_path):
+    path = tmp_path / "wait.log"
+    log = CanLog(path, period_s=1e-3, capacity=4, start_delay_s=0.3)  # the ring fills at once
+    frames = _frames(40)
+    for msg in frames:
+        log.record(msg, True, "can0")
+    log.close()
+    summary = log.summary()
+    assert (summary["frames"], summary["dropped"], summary["written"]) == (40, 0, 40)
+    assert summary["writer_error"] is None
+    read = list(can.CanutilsLogReader(str(path)))
+    assert [bytes(m.data) for m in read] == [bytes(m.data) for m in frames]
+    assert all(m.timestamp == 0.0 for m in read)  # no SYNC yet: the setup's time
+
+
+def test_lockstep_log_with_a_dead_writer_drops_and_counts_instead_of_waiting(tmp_path):
+    log = CanLog(tmp_path / "dead.asc", period_s=1e-3, capacity=4, start_delay_s=60.0)
+    log._process.kill()
+    log._process.join()
+    for msg in _frames(10):
+        log.record(msg, False, "can0")
+    assert (log.frames, log.dropped) == (4, 6)
+    log.close()
+    assert log.written == 0 and "ended early" in log.summary()["writer_error"]
