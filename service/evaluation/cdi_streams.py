@@ -37,6 +37,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from safehrc import __version__
 from safehrc.config import PROJECT_ROOT, DaemonConfig
 from safehrc.diagnosis.training.plans import (
     CORNER_RUNS,
@@ -133,7 +134,8 @@ def main(config: DaemonConfig, args: argparse.Namespace) -> int:
             raise ConfigError("<command line>", key, expected, got)
     where = resolve_where(getattr(args, "cluster", None), args.jobs)
     log = (lambda _m: None) if args.quiet else (lambda m: print(m, file=sys.stderr, flush=True))
-    created_by = "safehrc " + " ".join(sys.argv[1:]) if sys.argv else "safehrc train dataset"
+    created_by = f"safehrc {__version__} train dataset"  # the draws' options are in meta
+    wall0 = time.perf_counter()
     dataset = build_dataset(
         config,
         seed=args.seed,
@@ -151,10 +153,10 @@ def main(config: DaemonConfig, args: argparse.Namespace) -> int:
     out.parent.mkdir(parents=True, exist_ok=True)
     arrays: dict[str, Any] = dict(dataset)
     partial = out.with_name(out.name + ".partial.npz")  # readers never see a half file
-    np.savez_compressed(partial, **arrays)
+    write_npz(partial, arrays)
     os.replace(partial, out)
     meta = json.loads(str(dataset["meta"]))
-    log(f"wrote {out}: {json.dumps(meta['counts'])} in {meta['wall_s']:.0f} s")
+    log(f"wrote {out}: {json.dumps(meta['counts'])} in {time.perf_counter() - wall0:.0f} s")
     return 0
 
 
@@ -175,7 +177,6 @@ def build_dataset(
 ) -> dict[str, np.ndarray]:
     """The data set's arrays (module docstring; CDI contract), ``meta`` included; the runs go
     ``where`` (``evaluation.cluster.map_runs``; None: ``resolve_where`` of ``jobs``)."""
-    wall0 = time.perf_counter()
     source = config.source or ""
     config_sha256 = _sha256(source)  # now: the file the runs use (it may change meanwhile)
     plans = plan_runs(config, seed, runs, run_s, rate_per_min, collision_share, TRAIN_STREAM)
@@ -219,10 +220,27 @@ def build_dataset(
         "signal": config.cdi.signal,
         "signal_array": CDI_INPUTS[config.cdi.signal],
         "created_by": created_by,
-        "wall_s": round(time.perf_counter() - wall0, 1),
     }
     arrays["meta"] = np.array(json.dumps(meta))
     return arrays
+
+
+NPZ_TIME = (1980, 1, 1, 0, 0, 0)
+"""The zip entries' time stamp in a data set file: the earliest zip allows, always."""
+
+
+def write_npz(path: Path, arrays: dict[str, Any]) -> None:
+    """``np.savez_compressed``'s file, byte for byte the same for the same arrays: its entries
+    without the time of writing (``NPZ_TIME``), in the arrays' order. A data set is a pure
+    function of (config, seed, options): built by any pool or cluster, the same file."""
+    import zipfile
+
+    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED) as archive:
+        for name, value in arrays.items():
+            entry = zipfile.ZipInfo(f"{name}.npy", date_time=NPZ_TIME)
+            entry.compress_type = zipfile.ZIP_DEFLATED
+            with archive.open(entry, "w", force_zip64=True) as f:
+                np.lib.format.write_array(f, np.asanyarray(value), allow_pickle=False)
 
 
 def _progress(log: Any, part: dict[str, Any], progress: Progress) -> None:

@@ -53,10 +53,8 @@ def test_results_come_in_submission_order_whatever_finishes_first() -> None:
 def _same_dataset(a: dict[str, np.ndarray], b: dict[str, np.ndarray]) -> None:
     assert sorted(a) == sorted(b)
     for key in a:
-        if key == "meta":  # the build's wall time is the one field that may differ
-            ma, mb = json.loads(str(a[key])), json.loads(str(b[key]))
-            assert ma.pop("wall_s") >= 0 and mb.pop("wall_s") >= 0
-            assert ma == mb
+        if key == "meta":
+            assert json.loads(str(a[key])) == json.loads(str(b[key]))
         else:
             assert a[key].dtype == b[key].dtype and a[key].shape == b[key].shape, key
             assert a[key].tobytes() == b[key].tobytes(), key
@@ -69,6 +67,19 @@ def test_dataset_is_byte_identical_in_process_pool_and_local_clusters() -> None:
     assert np.count_nonzero(inline["label"] != 2) > 0  # events were cut: a real comparison
     for where, jobs in (("pool", 2), ("local", 1), ("local", 2)):
         _same_dataset(inline, build_dataset(config, where=where, jobs=jobs, **kwargs))
+
+
+def test_the_data_set_file_is_the_same_bytes_in_process_and_on_a_cluster(tmp_path) -> None:
+    from safehrc.cli import main
+
+    files = []
+    builds = (("inline", ["--jobs", "1"]), ("local", ["--cluster", "local", "--jobs", "2"]))
+    for name, where in builds:
+        out = tmp_path / f"{name}.npz"
+        args = ["train", "dataset", "--config", str(CONFIG), "--runs", "2", "--run-s", "8"]
+        assert main([*args, "--seed", "3", "--quiet", "--out", str(out), *where]) == 0
+        files.append(out.read_bytes())
+    assert files[0] == files[1]
 
 
 def test_bench_cdi_records_are_identical_on_a_local_cluster() -> None:
