@@ -37,7 +37,7 @@ def _need_vcan():
 
 def test_a_candump_log_beside_the_daemon_parses_and_replays(tmp_path):
     scenario = load_scenario(PROJECT_ROOT / "config/scenarios/trace-replay.yaml", 3, [1, 2, 3])
-    scenario = dataclasses.replace(scenario, duration_s=1.0)
+    scenario = dataclasses.replace(scenario, duration_s=0.4)
     log = tmp_path / "vcan0.log"
     with log.open("w") as fh:
         dump = subprocess.Popen(["candump", "-L", CHANNEL], stdout=fh)
