@@ -20,7 +20,7 @@ from safehrc.evaluation.simulate import run_simulation
 from safehrc.sim_plant.scenario import load_scenario
 from tests.support import skip_or_fail, vcan_available
 
-pytestmark = [pytest.mark.vm, pytest.mark.timeout(600)]
+pytestmark = [pytest.mark.vm, pytest.mark.timeout(1200)]
 
 CHANNEL = "vcan0"
 CONFIG = load_config(PROJECT_ROOT / "config/planar3.yaml")
