@@ -170,7 +170,8 @@ def _build_parser() -> argparse.ArgumentParser:
         type=cluster_option,
         default=None,
         help="cdi: local (a Dask LocalCluster of --jobs workers; the default when Dask is "
-        "installed, else a process pool) or tcp://HOST:PORT (a running Dask scheduler)",
+        "installed), pool (a process pool of --jobs, no Dask; the default without it) or "
+        "tcp://HOST:PORT (a running Dask scheduler)",
     )
     p.set_defaults(handler=_cmd_bench)
 

@@ -97,7 +97,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=cluster_option,
         default=None,
         help="local (a Dask LocalCluster of --jobs workers; the default when Dask is "
-        "installed, else a process pool) or tcp://HOST:PORT (a running Dask scheduler)",
+        "installed), pool (a process pool of --jobs, no Dask; the default without it) or "
+        "tcp://HOST:PORT (a running Dask scheduler)",
     )
     parser.add_argument(
         "--small",

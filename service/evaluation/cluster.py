@@ -52,15 +52,19 @@ _LIBRARIES = ("numpy", "numba", "pin", "scikit-learn")
 """Distributions whose version can change a run's floating-point results."""
 
 
+POOL = "pool"
+
+
 def cluster_option(text: str) -> str:
-    """argparse type of ``--cluster``: ``local`` or ``tcp://HOST:PORT`` (else a usage error)."""
+    """argparse type of ``--cluster``: ``local``, ``pool`` (this machine's process pool, no
+    Dask) or ``tcp://HOST:PORT`` (else a usage error)."""
     import argparse
 
-    if text == LOCAL:
+    if text in (LOCAL, POOL):
         return text
     host, sep, port = text.removeprefix("tcp://").rpartition(":")
     if not text.startswith("tcp://") or not sep or not host or not port.isdigit():
-        raise argparse.ArgumentTypeError(f"expected local or tcp://HOST:PORT, got {text!r}")
+        raise argparse.ArgumentTypeError(f"expected local, pool or tcp://HOST:PORT, got {text!r}")
     return text
 
 
@@ -78,7 +82,9 @@ def resolve_where(cluster: str | None, jobs: int) -> str:
     if cluster is None:
         if jobs <= 1:
             return "inline"
-        return LOCAL if dask_available() else "pool"
+        return LOCAL if dask_available() else POOL
+    if cluster == POOL:
+        return POOL
     if not dask_available():
         raise ConfigError(
             "--cluster", "", f"Dask's distributed scheduler installed ({INSTALL_HINT})", cluster

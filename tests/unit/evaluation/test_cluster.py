@@ -140,6 +140,7 @@ def test_cluster_option_errors_are_one_line_exit_2(
     assert not Path(out).exists()
     # without --cluster and without Dask: the process pool, the same runs
     assert cluster.resolve_where(None, 2) == "pool" and cluster.resolve_where(None, 1) == "inline"
+    assert cluster.resolve_where("pool", 2) == "pool"  # asked for: no Dask needed
 
 
 def test_an_unreachable_scheduler_is_a_one_line_error(capsys: pytest.CaptureFixture[str]) -> None:
