@@ -130,7 +130,6 @@ class TraceCycles:
                 f"TPDO1 of the config's nodes {nodes} (another arm's trace, or other node IDs?)",
                 found,
             )
-        self._queued = 0
 
     def _check_size(self, cob: int, msg: can.Message, size: int, what: str) -> None:
         if len(msg.data) != size:
@@ -170,6 +169,7 @@ class ReplayLink(DriveLink):
         self.rpdo_missing = [0] * self.n
         """Cycles without the drive's RPDO in the trace (its last target held)."""
         self._rpdos: dict[int, bytes] = {}
+        self._played = 0  # cycles of the trace on the buses (the trace is the clock's plant)
 
     def configure(self) -> None:
         """Nothing to set up: the recorded master did."""
@@ -180,10 +180,15 @@ class ReplayLink(DriveLink):
     def stop_nmt(self) -> None:
         pass
 
-    def send_sync(self) -> None:
-        """The next cycle of the trace onto the buses (its SYNC opened it)."""
-        self._rpdos = self.trace.play(self.stats.sync_sent, self.playback)
-        super().send_sync()
+    def pump(self) -> int:
+        """The lockstep clock's plant step after the SYNC: the trace's next cycle onto the
+        buses (``runtime.clock.LockstepClock``); returns its frames."""
+        self._rpdos = self.trace.play(self._played, self.playback)
+        self._played += 1
+        return sum(len(bus.queue) for bus in self.playback.values())
+
+    def serve(self, timeout: float) -> int:
+        return self.pump()
 
     def write(self, tau_nm: np.ndarray) -> None:
         """The recorded RPDOs' controlword and target torque; the daemon's ``tau_nm`` is not

@@ -28,9 +28,9 @@ from safehrc.config import DaemonConfig
 from safehrc.drivers.trace_decode import FrameDecoder
 from safehrc.drivers.trace_replay import ReplayLink, read_trace
 from safehrc.evaluation.run_files import write_run
+from safehrc.runtime.clock import LockstepClock
 from safehrc.runtime.daemon import Daemon
 from safehrc.runtime.drives import link_spec, link_summary
-from safehrc.runtime.stats import LoopStats
 
 
 @dataclasses.dataclass
@@ -39,26 +39,6 @@ class ReplayResult:
     events: list[dict[str, Any]]
     telemetry: dict[str, np.ndarray]
     files: list[Path]
-
-
-class _TraceClock:
-    """Lockstep over the trace: each cycle opens the trace's next one (``ReplayLink``)."""
-
-    realtime = False
-
-    def start(self, link: Any) -> None:
-        pass
-
-    def begin_cycle(self, link: Any, stats: LoopStats) -> float | None:
-        link.begin_cycle()
-        link.send_sync()
-        return None  # read what is queued, never wait
-
-    def end_cycle(self, stats: LoopStats) -> None:
-        stats.note_overrun(False)
-
-    def stop(self) -> None:
-        pass
 
 
 def replay_config(config: DaemonConfig) -> DaemonConfig:
@@ -84,7 +64,8 @@ def replay_trace(
     try:
         trace = link.trace
         cycles = len(trace.cycles)
-        daemon = Daemon(cfg, {}, _TraceClock(), record_capacity=cycles, log=log, link=link)
+        clock = LockstepClock(link)  # the trace is the plant: each SYNC plays its next cycle
+        daemon = Daemon(cfg, {}, clock, record_capacity=cycles, log=log, link=link)
         daemon.configure()  # nothing to set up: the recorded master did (ReplayLink)
         daemon.activate()
         for _ in range(cycles):
