@@ -15,9 +15,10 @@ One path for both modes, so that the cycle never waits for the GIL of a writer: 
 packs each frame into a fixed-size record of a single-producer single-consumer ring in shared
 memory (``struct.pack_into``: no lock, no syscall; the data copied, as the link rewrites its
 RPDO buffers every cycle); a writer *process* (``multiprocessing`` "spawn") polls the ring,
-turns the records into ``can.Message`` and writes them with python-can's writer, at the lowest
-CPU priority: it writes in the time the cycle leaves (in lockstep, a ring that fills makes the
-cycle wait for it, and what the ring holds at the end is written at ``close()``). A writer that
+turns the records into ``can.Message`` and writes them with python-can's writer, at a low
+CPU priority (``WRITER_NICE``): it writes in the time the cycle leaves (in lockstep, a ring
+that fills makes the cycle wait for it, and what the ring holds at the end is written at
+``close()``). A writer that
 fails or dies is reported at ``close()`` (``summary()["writer_error"]``) and never stalls the
 cycle (frames that find the ring full are then dropped and counted). The two modes differ in
 what a full ring does and where timestamps come from:
@@ -290,8 +291,6 @@ class CanLog:
         self.period_s = period_s
         self.capacity = capacity
         self.lossless = period_s is not None
-        self.frames = 0
-        """Frames handed to the log (written or in the ring to be)."""
         self.dropped = 0
         """Frames dropped on a full ring (realtime; lockstep waits instead, and drops only
         once the writer has failed or died)."""
@@ -349,6 +348,11 @@ class CanLog:
         # at once out of an inherited SCHED_FIFO; its niceness it takes itself once started
         _lower_priority(self._process.pid, nice=False)
 
+    @property
+    def frames(self) -> int:
+        """Frames handed to the log (written or in the ring to be): the ring's head."""
+        return self._head
+
     def register(self, channel: str) -> int:
         """The index of ``channel`` in this trace (new ones registered: call before the
         channel's first frame, e.g. when its bus opens). ValueError for more than
@@ -368,10 +372,14 @@ class CanLog:
         return index
 
     def record(self, msg: can.Message, is_rx: bool, channel: str) -> None:
-        """One frame into the ring, then the head (called by ``LoggingBus`` in the cycle: no
-        lock, no syscall, no I/O). Lockstep: the simulated time (no clock), and a full ring
-        waits for the writer; realtime: the bus's or the wall clock's time, and a full ring
-        drops and counts."""
+        """One frame of ``channel`` (registered on first use) into the ring: ``record_at``."""
+        self.record_at(msg, is_rx, self.register(channel))
+
+    def record_at(self, msg: can.Message, is_rx: bool, index: int) -> None:
+        """One frame of the registered channel ``index`` into the ring, then the head (called
+        by ``LoggingBus`` in the cycle: no lock, no syscall, no I/O). Lockstep: the simulated
+        time (no clock), and a full ring waits for the writer; realtime: the bus's or the
+        wall clock's time, and a full ring drops and counts."""
         if self.lossless:
             stamp = self._lockstep_time(msg.arbitration_id == codec.SYNC_COB_ID and not is_rx)
         else:
@@ -381,9 +389,6 @@ class CanLog:
         if self._closed or (head - words[_TAIL] >= self.capacity and not self._wait_for_space()):
             self.dropped += 1
             return
-        index = self._channels.get(channel)
-        if index is None:
-            index = self.register(channel)
         data = msg.data
         _PACK_RECORD(
             self._buf,
@@ -404,7 +409,6 @@ class CanLog:
         head += 1
         self._head = head
         words[_HEAD] = head
-        self.frames += 1
 
     def _wait_for_space(self) -> bool:
         """A full ring: lockstep waits until the writer frees a slot (True), or until it
@@ -490,21 +494,20 @@ class LoggingBus(can.BusABC):
         super().__init__(channel=channel)
         self.log = log
         self.channel_info = f"{bus.channel_info} (logged to {log.path.name})"
-        self._logged_channel = channel
-        log.register(channel)
+        self._index = log.register(channel)
         self._periodic = False  # a kernel-produced SYNC: logged from its echo
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
         self.bus.send(msg, timeout)
-        self.log.record(msg, False, self._logged_channel)
+        self.log.record_at(msg, False, self._index)
 
     def recv(self, timeout: float | None = None) -> can.Message | None:
         msg = self.bus.recv(timeout)
         if msg is not None:
             if msg.is_rx:
-                self.log.record(msg, True, self._logged_channel)
+                self.log.record_at(msg, True, self._index)
             elif self._periodic and msg.arbitration_id == codec.SYNC_COB_ID:
-                self.log.record(msg, False, self._logged_channel)
+                self.log.record_at(msg, False, self._index)
         return msg
 
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
