@@ -42,8 +42,7 @@ INFO, WARN, ERROR = 20, 30, 40
 
 def namespace_of(prefix: str) -> str:
     """The ROS 2 namespace of a daemon's key prefix (``safehrc/planar3`` → ``/safehrc/planar3``)."""
-    tokens = [ros2.default_namespace(t).rsplit("/", 1)[-1] for t in prefix.strip("/").split("/")]
-    return "/" + "/".join(tokens)
+    return ros2.namespace(prefix.strip("/").split("/"))
 
 
 def _qos() -> Any:

@@ -27,7 +27,7 @@ import functools
 import hashlib
 import re
 import struct
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -73,10 +73,16 @@ def mangle(name: str) -> str:
     return name.replace("/", "%")
 
 
-def default_namespace(robot: str) -> str:
-    """``/safehrc/<robot>``, the robot's name made a ROS 2 name token."""
-    token = re.sub(r"[^A-Za-z0-9_]", "_", robot) or "robot"
-    return f"/safehrc/{'_' + token if token[0].isdigit() else token}"
+def name_token(text: str) -> str:
+    """``text`` as one ROS 2 name token: [A-Za-z0-9_], not digit-first."""
+    token = re.sub(r"[^A-Za-z0-9_]", "_", text) or "_"
+    return "_" + token if token[0].isdigit() else token
+
+
+def namespace(parts: Iterable[str]) -> str:
+    """A fully qualified ROS 2 namespace of name tokens (``("safehrc", "planar3")`` →
+    ``/safehrc/planar3``)."""
+    return "/" + "/".join(name_token(p) for p in parts)
 
 
 def topic_key(domain: int, topic: str, msgtype: str) -> str:

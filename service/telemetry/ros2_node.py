@@ -20,6 +20,7 @@ import numpy as np
 
 from safehrc.config import DaemonConfig
 from safehrc.telemetry import ros2
+from safehrc.telemetry.session import robot_name
 
 DIAGNOSTICS_PERIOD_S = 1.0
 
@@ -28,8 +29,7 @@ def node_namespace(config: DaemonConfig) -> str:
     """``telemetry.ros2.namespace``, default ``/safehrc/<robot>``."""
     if config.telemetry.ros2.namespace:
         return config.telemetry.ros2.namespace
-    robot = config.robot if isinstance(config.robot, str) else config.robot.urdf
-    return ros2.default_namespace(robot.rsplit("/", 1)[-1].removesuffix(".urdf"))
+    return ros2.namespace(("safehrc", robot_name(config)))
 
 
 def decimation(config: DaemonConfig) -> int:

@@ -77,9 +77,13 @@ def daemon_zenoh_config(config: DaemonConfig) -> Any:
     )
 
 
+def robot_name(config: DaemonConfig) -> str:
+    """The robot's name in keys and namespaces: the built-in model's, a URDF's file stem."""
+    return config.robot if isinstance(config.robot, str) else Path(config.robot.urdf).stem
+
+
 def key_prefix(config: DaemonConfig) -> str:
-    """``telemetry.key_prefix``, default ``safehrc/<robot>`` (a URDF robot: its file stem)."""
+    """``telemetry.key_prefix``, default ``safehrc/<robot>`` (``robot_name``)."""
     if config.telemetry.key_prefix:
         return config.telemetry.key_prefix
-    robot = config.robot if isinstance(config.robot, str) else Path(config.robot.urdf).stem
-    return f"safehrc/{robot}"
+    return f"safehrc/{robot_name(config)}"
