@@ -31,6 +31,7 @@ from importlib import metadata
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, TypeVar
 
+from safehrc import source_fingerprint
 from safehrc.errors import ConfigError
 
 if TYPE_CHECKING:
@@ -43,10 +44,6 @@ LOCAL = "local"
 INSTALL_HINT = "pip install 'safehrc[cluster]'"
 WORKER_WAIT_S = 60.0
 """How long a ``tcp://`` run waits for the scheduler's first worker before giving up."""
-
-_PACKAGES = ("safehrc", "safehrc.drivers", "safehrc.sim_plant")
-"""The package's source roots: ``safehrc`` and the packages pyproject maps from outside
-``service/``; an installed wheel nests them, an editable install does not."""
 
 _LIBRARIES = ("numpy", "numba", "pin", "scikit-learn")
 """Distributions whose version can change a run's floating-point results."""
@@ -264,26 +261,6 @@ def check_workers(client: Any, config: DaemonConfig | None, where: str) -> None:
             raise ConfigError(
                 where, f"worker {address}", f"{key} {str(value)[:16]} as here", str(got)[:16]
             )
-
-
-def source_fingerprint() -> str:
-    """sha256 over the package's Python sources, keyed by module path: the same for an
-    editable install and a wheel of the same code."""
-    digest = hashlib.sha256()
-    roots = {}
-    for name in _PACKAGES:
-        spec = importlib.util.find_spec(name)
-        locations = spec.submodule_search_locations if spec else None
-        if locations:
-            roots[name] = Path(next(iter(locations))).resolve()
-    nested = set(roots.values())
-    for name, root in sorted(roots.items()):
-        for path in sorted(root.rglob("*.py")):
-            if any(p in nested and p != root for p in path.parents):
-                continue  # a mapped package inside this root: hashed under its own name
-            digest.update(f"{name}/{path.relative_to(root).as_posix()}".encode())
-            digest.update(path.read_bytes())
-    return digest.hexdigest()
 
 
 def _version(name: str) -> str | None:
