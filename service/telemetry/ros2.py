@@ -138,12 +138,6 @@ def deserialize(data: bytes, msgtype: str) -> Any:
     return typestore().deserialize_cdr(data, msgtype)
 
 
-def message_definition(msgtype: str) -> str:
-    """The ``ros2msg`` text of a type with its dependencies (MCAP schemas, rosbag2)."""
-    text, _ = typestore().generate_msgdef(msgtype, ros_version=2)
-    return str(text)
-
-
 def header_stamp(stamp_ns: int) -> Any:
     """A ``builtin_interfaces/msg/Time`` of ns since the Unix epoch."""
     return typestore().types["builtin_interfaces/msg/Time"](

@@ -65,8 +65,6 @@ class Ros2Node:
         self._health_key: tuple[Any, ...] | None = None
         self._health_due = 0.0
         self.counters = {"joint_states": 0, "external_torque": 0, "diagnostics": 0, "put_errors": 0}
-        self.tokens: list[str] = []
-        """The liveliness tokens' key expressions (node first)."""
         self.declared_after_s: float | None = None
         """Time from the telemetry thread's start to the tokens' declaration [s]."""
 
@@ -91,7 +89,6 @@ class Ros2Node:
                 reliability=zenoh.Reliability.RELIABLE,
             )
         self._tokens = [session.liveliness().declare_token(k) for k in keys]
-        self.tokens = keys
 
     def close(self) -> None:
         for entity in (*self._publishers.values(), *self._tokens):
